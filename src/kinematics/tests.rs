@@ -400,6 +400,12 @@ fn urdf_errors_name_file_joint_and_field() {
         "{e}"
     );
 
+    let cycle = r#"<robot name="r"><link name="base_link"/><link name="a"/><link name="b"/>
+        <joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>
+        <joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint></robot>"#;
+    let e = error_of(cycle, "a");
+    assert!(e.contains("cycle"), "{e}");
+
     let e = error_of("<robot name=\"r\"><link name=", "l1");
     assert!(e.contains("cannot read"), "{e}");
 
