@@ -5,6 +5,7 @@
 
 pub mod cell;
 pub mod feedforward;
+pub mod impedance;
 pub mod kinematics;
 pub mod params;
 pub mod reference;
