@@ -58,8 +58,8 @@ fn without_d_and_m_every_method_is_explicit() {
     };
     let explicit = ImpedanceFilter::new(&params(Method::Explicit, 0.0, 0.0)).unwrap();
     let (want, _) = closed_loop(&explicit, path, 80);
-    for l in 0..80 {
-        assert!((want[l] - path(l as isize)).abs() < 1e-15);
+    for (l, x) in want.iter().enumerate() {
+        assert!((x - path(l as isize)).abs() < 1e-15);
     }
     for method in [Method::Impedance, Method::Modified] {
         let f = ImpedanceFilter::new(&params(method, 0.0, 0.0)).unwrap();
