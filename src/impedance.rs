@@ -27,7 +27,7 @@
 //! use nalgebra::Vector3;
 //! let mut p = ImpedanceParams::default();
 //! p.method = Method::Modified;
-//! let filter = ImpedanceFilter::new(&p).unwrap();
+//! let mut filter = ImpedanceFilter::new(&p).unwrap();
 //! // The edge runs 5 mm beside the reference, and so did the desired path: it stays there.
 //! let sensed = vec![Vector3::new(0.005, 0.0, 0.0); p.n_i + 2];
 //! let history = [Vector3::new(0.005, 0.0, 0.0); 2];
@@ -204,6 +204,8 @@ pub struct ImpedanceFilter {
     params: ImpedanceParams,
     /// Per axis, row-major (n_d + 1) x (n_i + 4) coefficients.
     coeffs: [Vec<f64>; 3],
+    /// One axis's inputs, reused every update.
+    input: Vec<f64>,
 }
 
 impl ImpedanceFilter {
@@ -228,6 +230,7 @@ impl ImpedanceFilter {
         Ok(ImpedanceFilter {
             params: params.clone(),
             coeffs,
+            input: vec![0.0; params.n_i + 4],
         })
     }
 
@@ -245,23 +248,27 @@ impl ImpedanceFilter {
     /// relative to the reference; `out` receives x(0) .. x(n_d). Extra entries are ignored and
     /// missing ones read as the last one given, so a length mistake cannot panic the loop.
     pub fn update(
-        &self,
+        &mut self,
         sensed: &[Vector3<f64>],
         history: &[Vector3<f64>; 2],
         out: &mut [Vector3<f64>],
     ) {
-        let n_in = self.inputs();
+        let n_in = self.params.n_i + 4;
         let n_sensed = self.params.n_i + 2;
-        let last = sensed.last().copied().unwrap_or_else(|| history[1]);
-        for (axis, coeffs) in self.coeffs.iter().enumerate() {
-            for (r, o) in out.iter_mut().take(self.params.n_d + 1).enumerate() {
+        let last = sensed.last().copied().unwrap_or(history[1]);
+        let rows = (self.params.n_d + 1).min(out.len());
+        for axis in 0..3 {
+            // Gather this axis's inputs contiguously so the dot products vectorise.
+            let input = &mut self.input;
+            for (c, slot) in input[..n_sensed].iter_mut().enumerate() {
+                *slot = sensed.get(c).unwrap_or(&last)[axis];
+            }
+            input[n_sensed] = history[0][axis];
+            input[n_sensed + 1] = history[1][axis];
+            let coeffs = &self.coeffs[axis];
+            for (r, o) in out.iter_mut().take(rows).enumerate() {
                 let row = &coeffs[r * n_in..(r + 1) * n_in];
-                let mut acc = 0.0;
-                for (c, w) in row[..n_sensed].iter().enumerate() {
-                    acc += w * sensed.get(c).unwrap_or(&last)[axis];
-                }
-                acc += row[n_sensed] * history[0][axis] + row[n_sensed + 1] * history[1][axis];
-                o[axis] = acc;
+                o[axis] = row.iter().zip(input.iter()).map(|(w, x)| w * x).sum();
             }
         }
     }

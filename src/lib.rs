@@ -11,3 +11,4 @@ pub mod params;
 pub mod reference;
 pub mod robot;
 pub mod training;
+pub mod trajectory;

@@ -17,11 +17,11 @@ const SETTINGS: [(f64, f64); 3] = [(0.02, 0.0001), (0.06, 0.001), (0.2, 0.01)];
 /// cycle seeing u(k-1) .. u(k+n_i), with the committed values as history. Returns the committed
 /// x(k) and, per cycle, the whole output.
 fn closed_loop(
-    filter: &ImpedanceFilter,
+    filter: &mut ImpedanceFilter,
     path: impl Fn(isize) -> f64,
     cycles: usize,
 ) -> (Vec<f64>, Vec<Vec<f64>>) {
-    let p = filter.params();
+    let p = filter.params().clone();
     let mut history = [
         Vector3::new(path(-2), 0.0, 0.0),
         Vector3::new(path(-1), 0.0, 0.0),
@@ -56,23 +56,23 @@ fn without_d_and_m_every_method_is_explicit() {
             0.01 + 0.002 * (l - 30) as f64
         }
     };
-    let explicit = ImpedanceFilter::new(&params(Method::Explicit, 0.0, 0.0)).unwrap();
-    let (want, _) = closed_loop(&explicit, path, 80);
+    let mut explicit = ImpedanceFilter::new(&params(Method::Explicit, 0.0, 0.0)).unwrap();
+    let (want, _) = closed_loop(&mut explicit, path, 80);
     for (l, x) in want.iter().enumerate() {
         assert!((x - path(l as isize)).abs() < 1e-15);
     }
     for method in [Method::Impedance, Method::Modified] {
-        let f = ImpedanceFilter::new(&params(method, 0.0, 0.0)).unwrap();
-        let (got, _) = closed_loop(&f, path, 80);
+        let mut f = ImpedanceFilter::new(&params(method, 0.0, 0.0)).unwrap();
+        let (got, _) = closed_loop(&mut f, path, 80);
         assert_eq!(got, want, "{method}");
     }
 }
 
 #[test]
 fn explicit_ignores_d_and_m() {
-    let f = ImpedanceFilter::new(&params(Method::Explicit, 0.2, 0.01)).unwrap();
+    let mut f = ImpedanceFilter::new(&params(Method::Explicit, 0.2, 0.01)).unwrap();
     let path = |l: isize| (l as f64 * 0.3).sin() * 0.01;
-    let (got, _) = closed_loop(&f, path, 50);
+    let (got, _) = closed_loop(&mut f, path, 50);
     for (l, x) in got.iter().enumerate() {
         assert!((x - path(l as isize)).abs() < 1e-15);
     }
@@ -87,14 +87,14 @@ fn a_straight_sensed_line_passes_through_unchanged() {
     let slope = |l: isize| 0.002 + 0.0025 * l as f64;
     for (d, m) in SETTINGS {
         for method in [Method::Explicit, Method::Impedance, Method::Modified] {
-            let f = ImpedanceFilter::new(&params(method, d, m)).unwrap();
-            let (got, _) = closed_loop(&f, offset, 60);
+            let mut f = ImpedanceFilter::new(&params(method, d, m)).unwrap();
+            let (got, _) = closed_loop(&mut f, offset, 60);
             for x in &got {
                 assert!((x - 0.004).abs() < 1e-12, "{method} D={d}: {x}");
             }
         }
-        let f = ImpedanceFilter::new(&params(Method::Modified, d, m)).unwrap();
-        let (got, _) = closed_loop(&f, slope, 60);
+        let mut f = ImpedanceFilter::new(&params(Method::Modified, d, m)).unwrap();
+        let (got, _) = closed_loop(&mut f, slope, 60);
         for (l, x) in got.iter().enumerate() {
             assert!(
                 (x - slope(l as isize)).abs() < 1e-9,
@@ -105,8 +105,8 @@ fn a_straight_sensed_line_passes_through_unchanged() {
 }
 
 /// Cycle at which the committed path first crosses half of a step from 0 to 1 placed at cycle 40.
-fn half_crossing(f: &ImpedanceFilter) -> f64 {
-    let (x, _) = closed_loop(f, |l| if l < 40 { 0.0 } else { 0.01 }, 120);
+fn half_crossing(mut f: ImpedanceFilter) -> f64 {
+    let (x, _) = closed_loop(&mut f, |l| if l < 40 { 0.0 } else { 0.01 }, 120);
     let k = x
         .iter()
         .position(|v| *v >= 0.005)
@@ -118,9 +118,8 @@ fn half_crossing(f: &ImpedanceFilter) -> f64 {
 #[test]
 fn impedance_lags_a_step_while_modified_does_not() {
     for (d, m) in SETTINGS {
-        let lag_31 =
-            half_crossing(&ImpedanceFilter::new(&params(Method::Impedance, d, m)).unwrap());
-        let lag_32 = half_crossing(&ImpedanceFilter::new(&params(Method::Modified, d, m)).unwrap());
+        let lag_31 = half_crossing(ImpedanceFilter::new(&params(Method::Impedance, d, m)).unwrap());
+        let lag_32 = half_crossing(ImpedanceFilter::new(&params(Method::Modified, d, m)).unwrap());
         // The step sits between cycles 39 and 40: a filter without delay crosses half of it
         // there; 3.1 crosses about D / T0 cycles later.
         // 3.2 smooths both ways and may even start early; it never crosses late.
@@ -153,7 +152,7 @@ fn the_horizon_is_long_enough_when_the_output_stops_changing() {
                     n_i,
                     ..params(method, d, m)
                 };
-                closed_loop(&ImpedanceFilter::new(&p).unwrap(), path, 150).0
+                closed_loop(&mut ImpedanceFilter::new(&p).unwrap(), path, 150).0
             };
             let long = run(200);
             let diff = |n_i| {
@@ -198,7 +197,7 @@ fn the_desired_path_is_time_invariant() {
             n_i: 80,
             ..params(method, 0.06, 0.001)
         };
-        let (_, outputs) = closed_loop(&ImpedanceFilter::new(&p).unwrap(), path, 100);
+        let (_, outputs) = closed_loop(&mut ImpedanceFilter::new(&p).unwrap(), path, 100);
         for k in 0..99 {
             for i in 1..=p.n_d {
                 let (now, next) = (outputs[k][i], outputs[k + 1][i - 1]);
@@ -236,7 +235,7 @@ proptest! {
         let (d, m) = SETTINGS[setting];
         let method = if modified { Method::Modified } else { Method::Impedance };
         let p = ImpedanceParams { n_i: 60, ..params(method, d, m) };
-        let (x, _) = closed_loop(&ImpedanceFilter::new(&p).unwrap(), path, l as usize + 40);
+        let (x, _) = closed_loop(&mut ImpedanceFilter::new(&p).unwrap(), path, l as usize + 40);
         let input: Vec<f64> = (-2..(l + 40)).map(path).collect();
         let (out_peak, in_peak) = (peak_acceleration(&x), peak_acceleration(&input));
         prop_assert!(out_peak <= in_peak * (1.0 + 1e-9), "{} D={}: {} > {}", method, d, out_peak, in_peak);

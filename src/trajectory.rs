@@ -1,0 +1,590 @@
+//! The desired trajectory, computed anew every control cycle (the core of the
+//! `impedance_trajectory` node and of `edge_servo simulate`): the sensed edge for the steps of
+//! the horizon, the impedance filter relative to the reference motion, the Cartesian
+//! acceleration limit (footnote 1 of the paper), and inverse kinematics of the next n_d + 1
+//! tool poses.
+//!
+//! The edge is kept per absolute control step: each observation (one camera image) gives the
+//! edge x at the reference's position for the steps it saw, and later cycles read what they need
+//! from that store. A camera slower than the control cycle (20 ms fields, 12 ms cycles) is thus
+//! bridged without extra logic, and when images stop or the edge is lost the trajectory goes on
+//! along the path already predicted to the end of that horizon; after that the reference motion
+//! is brought to rest within `stop_deceleration` and the edge offset is held.
+//!
+//! Only the edge-normal component (base x) is sensed. Base y and z follow the reference, offset
+//! by `-s_r` (section 2.2: components the sensor does not give stay nominal). Units: m, s, rad.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::impedance::{self, ImpedanceError, ImpedanceFilter, ImpedanceParams};
+use crate::kinematics::{IkError, IkSolver, JointVector};
+use crate::reference::ReferenceMotion;
+
+/// Invalid trajectory parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrajectoryError {
+    #[error(transparent)]
+    Filter(#[from] ImpedanceError),
+    #[error("{name} = {value} must be {expected}")]
+    Range {
+        name: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+}
+
+/// Parameters of `impedance_trajectory` that shape the desired path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrajectoryParams {
+    /// method, E, D, M, n_i, n_d, cycle_time.
+    #[serde(flatten)]
+    pub filter: ImpedanceParams,
+    /// Reference sensor value: desired offset of the tool from the edge [m], base x, y, z.
+    pub s_r: [f64; 3],
+    /// Cartesian acceleration limit of the desired path per base axis [m/s^2].
+    pub max_acceleration: [f64; 3],
+    /// Deceleration along the reference when the edge is lost for a whole horizon [m/s^2].
+    pub stop_deceleration: f64,
+    /// Time at rest at the start before the reference motion begins, so the feedforward's
+    /// preview can start the robot in time [s].
+    pub start_delay: f64,
+}
+
+impl Default for TrajectoryParams {
+    fn default() -> Self {
+        TrajectoryParams {
+            filter: ImpedanceParams::default(),
+            s_r: [0.0; 3],
+            max_acceleration: [4.0, 8.0, 4.0],
+            stop_deceleration: 2.0,
+            start_delay: 0.5,
+        }
+    }
+}
+
+impl TrajectoryParams {
+    /// Checks every value.
+    pub fn validate(&self) -> Result<(), TrajectoryError> {
+        self.filter.validate()?;
+        if self.s_r.iter().any(|v| !v.is_finite() || v.abs() > 1.0) {
+            return Err(TrajectoryError::Range {
+                name: "s_r",
+                value: format!("{:?}", self.s_r),
+                expected: "three finite numbers within 1 m",
+            });
+        }
+        if self
+            .max_acceleration
+            .iter()
+            .any(|a| !(a.is_finite() && *a > 0.0 && *a <= 1000.0))
+        {
+            return Err(TrajectoryError::Range {
+                name: "max_acceleration",
+                value: format!("{:?}", self.max_acceleration),
+                expected: "three numbers in (0, 1000] m/s^2",
+            });
+        }
+        if !(self.stop_deceleration.is_finite() && self.stop_deceleration > 0.0) {
+            return Err(TrajectoryError::Range {
+                name: "stop_deceleration",
+                value: self.stop_deceleration.to_string(),
+                expected: "above 0 m/s^2",
+            });
+        }
+        if !(self.start_delay.is_finite() && (0.0..=60.0).contains(&self.start_delay)) {
+            return Err(TrajectoryError::Range {
+                name: "start_delay",
+                value: self.start_delay.to_string(),
+                expected: "in [0, 60] s",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The state of the trajectory generator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Mode {
+    /// Following the edge.
+    Tracking,
+    /// The edge is no longer known for the whole horizon: decelerating along the reference.
+    Stopping,
+    /// At rest after a stop; stays until `reset`.
+    Stopped,
+}
+
+/// One cycle's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleOutput {
+    /// Desired joint angles for steps k .. k + n_d (fewer if IK failed part way).
+    pub joints: Vec<JointVector>,
+    /// Desired TCP positions for those steps (base frame).
+    pub positions: Vec<Vector3<f64>>,
+    /// The sensed path used this cycle for steps k - 1 .. k + n_i, absolute (base frame), with
+    /// whether each step was seen.
+    pub sensed: Vec<(Vector3<f64>, bool)>,
+    /// Per axis: the committed step was moved to the acceleration limit.
+    pub limited: [bool; 3],
+    pub mode: Mode,
+    /// IK failed this cycle at that point of the horizon (0: the robot holds its last command).
+    pub ik_error: Option<(usize, IkError)>,
+}
+
+/// Counters for diagnostics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TrajectoryCounters {
+    pub cycles: u64,
+    pub observations: u64,
+    /// Cycles in which the committed step hit the acceleration limit (any axis).
+    pub accel_limit_hits: u64,
+    /// Steps of the horizon filled in because the camera did not see them.
+    pub unseen_steps: u64,
+    pub ik_failures: u64,
+    pub stops: u64,
+}
+
+/// The desired-trajectory generator.
+#[derive(Debug, Clone)]
+pub struct TrajectoryGenerator {
+    params: TrajectoryParams,
+    filter: ImpedanceFilter,
+    ik: IkSolver,
+    reference: ReferenceMotion,
+    /// Cycle index of the next update.
+    k: u64,
+    /// Reference time of step k, and its rate (1 while tracking, falling to 0 when stopping).
+    tau: f64,
+    rate: f64,
+    mode: Mode,
+    /// Relative (to the reference) and absolute desired positions of the last two steps.
+    history_rel: [Vector3<f64>; 2],
+    history_abs: [Vector3<f64>; 2],
+    /// Last commanded joint angles (IK seed and continuity).
+    q: JointVector,
+    /// Sensed edge x per absolute step, from the newest observation: (first step, values).
+    store_start: u64,
+    store: VecDeque<Option<f64>>,
+    /// Last step the store has a seen value for.
+    last_seen: Option<u64>,
+    counters: TrajectoryCounters,
+    // Buffers reused every cycle.
+    sensed_rel: Vec<Vector3<f64>>,
+    out_rel: Vec<Vector3<f64>>,
+}
+
+impl TrajectoryGenerator {
+    /// A generator at rest at the start of `reference`, with the robot at `start` (the IK
+    /// solution of the reference's start pose).
+    pub fn new(
+        params: &TrajectoryParams,
+        ik: IkSolver,
+        reference: ReferenceMotion,
+        start: JointVector,
+    ) -> Result<Self, TrajectoryError> {
+        params.validate()?;
+        let filter = ImpedanceFilter::new(&params.filter)?;
+        // The robot is at rest at the start of the reference.
+        let p0 = reference.state(0.0).position;
+        let n_i = params.filter.n_i;
+        Ok(TrajectoryGenerator {
+            tau: -params.start_delay,
+            rate: 1.0,
+            mode: Mode::Tracking,
+            history_rel: [Vector3::zeros(); 2],
+            history_abs: [p0; 2],
+            q: start,
+            k: 0,
+            store_start: 0,
+            store: VecDeque::new(),
+            last_seen: None,
+            counters: TrajectoryCounters::default(),
+            sensed_rel: vec![Vector3::zeros(); n_i + 2],
+            out_rel: vec![Vector3::zeros(); params.filter.n_d + 1],
+            params: params.clone(),
+            filter,
+            ik,
+            reference,
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &TrajectoryParams {
+        &self.params
+    }
+
+    /// The reference motion.
+    pub fn reference(&self) -> &ReferenceMotion {
+        &self.reference
+    }
+
+    /// Counters so far.
+    pub fn counters(&self) -> &TrajectoryCounters {
+        &self.counters
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Index of the next cycle.
+    pub fn cycle(&self) -> u64 {
+        self.k
+    }
+
+    /// Replaces the parameters (a live parameter change). The filter is recomputed only when its
+    /// own parameters changed; the state carries over.
+    pub fn set_params(&mut self, params: &TrajectoryParams) -> Result<(), TrajectoryError> {
+        params.validate()?;
+        if params.filter != self.params.filter {
+            self.filter = ImpedanceFilter::new(&params.filter)?;
+            self.sensed_rel
+                .resize(params.filter.n_i + 2, Vector3::zeros());
+            self.out_rel.resize(params.filter.n_d + 1, Vector3::zeros());
+        }
+        self.params = params.clone();
+        Ok(())
+    }
+
+    /// After a stop, tracking resumes from the current pose with the next observation.
+    pub fn reset(&mut self) {
+        if self.mode != Mode::Tracking {
+            self.mode = Mode::Tracking;
+            self.rate = 1.0;
+        }
+    }
+
+    /// Reference time of step `k + i` as the generator plans it now.
+    fn tau_at(&self, i: i64) -> f64 {
+        let t0 = self.params.filter.cycle_time;
+        match self.mode {
+            Mode::Tracking => self.tau + i as f64 * t0,
+            Mode::Stopped => self.tau,
+            Mode::Stopping => {
+                // The rate keeps falling by `drop` per cycle until it reaches 0.
+                let drop = self.rate_drop();
+                let mut tau = self.tau;
+                let mut rate = self.rate;
+                for _ in 0..i.max(0) {
+                    rate = (rate - drop).max(0.0);
+                    tau += rate * t0;
+                }
+                if i < 0 {
+                    tau -= rate * t0;
+                }
+                tau
+            }
+        }
+    }
+
+    fn rate_drop(&self) -> f64 {
+        let t0 = self.params.filter.cycle_time;
+        (self.params.stop_deceleration * t0 / self.reference_speed()).min(1.0)
+    }
+
+    fn reference_speed(&self) -> f64 {
+        // Cruise speed of the reference (half-way through a pass).
+        self.reference
+            .state(self.reference.pass_duration() / 2.0)
+            .velocity
+            .norm()
+            .max(1e-6)
+    }
+
+    /// Reference y (and position) of the steps an observation made now should be sampled at:
+    /// steps k - 1 .. k + n_i + `extra`. Returns the first step index and the positions.
+    pub fn sample_steps(&self, extra: usize) -> (u64, Vec<Vector3<f64>>) {
+        let n = self.params.filter.n_i + 2 + extra;
+        let first = self.k.saturating_sub(1);
+        let positions = (0..n)
+            .map(|j| {
+                let i = first as i64 + j as i64 - self.k as i64;
+                self.reference.state(self.tau_at(i).max(0.0)).position
+            })
+            .collect();
+        (first, positions)
+    }
+
+    /// Takes the edge seen in one image: `edge_x[j]` is the edge x at the reference position of
+    /// step `first + j` (as [`Self::sample_steps`] gave them), `None` where the image did not
+    /// show it. An observation that saw nothing changes nothing.
+    pub fn observe(&mut self, first: u64, edge_x: &[Option<f64>]) {
+        let Some(last) = edge_x.iter().rposition(Option::is_some) else {
+            return;
+        };
+        self.counters.observations += 1;
+        self.store_start = first;
+        self.store.clear();
+        self.store.extend(edge_x.iter().copied());
+        self.last_seen = Some(first + last as u64);
+    }
+
+    /// The stored edge x for step `l`, if it was seen.
+    fn stored(&self, l: u64) -> Option<f64> {
+        l.checked_sub(self.store_start)
+            .and_then(|j| self.store.get(j as usize).copied().flatten())
+    }
+
+    /// One control cycle.
+    pub fn update(&mut self) -> CycleOutput {
+        let (n_i, n_d, t0) = (
+            self.params.filter.n_i,
+            self.params.filter.n_d,
+            self.params.filter.cycle_time,
+        );
+        let s_r = Vector3::from(self.params.s_r);
+        let k = self.k;
+
+        // Stop when the horizon runs past what was seen (or nothing was ever seen).
+        if self.mode == Mode::Tracking {
+            let seen_ahead = self.last_seen.is_some_and(|l| l >= k);
+            if !seen_ahead && self.tau >= 0.0 {
+                self.mode = Mode::Stopping;
+                self.counters.stops += 1;
+            }
+        }
+
+        // Sensed edge for steps k - 1 .. k + n_i; while not tracking the edge offset is held.
+        let mut raw: Vec<Option<f64>> = (0..n_i + 2)
+            .map(|j| match self.mode {
+                Mode::Tracking => (k + j as u64).checked_sub(1).and_then(|l| self.stored(l)),
+                _ => None,
+            })
+            .collect();
+        let seen: Vec<bool> = raw.iter().map(Option::is_some).collect();
+        self.counters.unseen_steps += seen.iter().filter(|s| !**s).count() as u64;
+        // Steps the camera did not see: linear between seen neighbours, held beyond the last
+        // seen one and before the first; nothing seen holds the last desired offset.
+        fill_gaps(&mut raw, self.history_abs[1].x + s_r.x);
+        let mut sensed = Vec::with_capacity(n_i + 2);
+        for (j, edge) in raw.iter().enumerate() {
+            let r = self
+                .reference
+                .state(self.tau_at(j as i64 - 1).max(0.0))
+                .position;
+            let edge = edge.unwrap_or(r.x + s_r.x);
+            self.sensed_rel[j] = Vector3::new(edge - s_r.x - r.x, -s_r.y, -s_r.z);
+            sensed.push((r + self.sensed_rel[j], seen[j]));
+        }
+
+        self.filter
+            .update(&self.sensed_rel, &self.history_rel, &mut self.out_rel);
+        let mut positions: Vec<Vector3<f64>> = (0..=n_d)
+            .map(|i| {
+                self.reference
+                    .state(self.tau_at(i as i64).max(0.0))
+                    .position
+                    + self.out_rel[i]
+            })
+            .collect();
+        let limit = Vector3::from(self.params.max_acceleration);
+        let limited = impedance::limit_acceleration(&self.history_abs, &mut positions, &limit, t0);
+        if limited.iter().any(|l| *l) {
+            self.counters.accel_limit_hits += 1;
+        }
+
+        // IK along the horizon from the last command.
+        let orientation = self.reference.orientation();
+        let mut joints = Vec::with_capacity(n_d + 1);
+        let mut q = self.q;
+        let mut ik_error = None;
+        for (i, pos) in positions.iter().enumerate() {
+            let pose = Isometry3::from_parts(Translation3::from(*pos), orientation);
+            match self.ik.solve(&pose, &q, t0) {
+                Ok(next) => {
+                    q = next;
+                    joints.push(q);
+                }
+                Err(e) => {
+                    ik_error = Some((i, e));
+                    self.counters.ik_failures += 1;
+                    break;
+                }
+            }
+        }
+        positions.truncate(joints.len());
+
+        // Commit step k: the history the next cycle starts from.
+        if let Some(q0) = joints.first() {
+            self.q = *q0;
+            let r0 = self.reference.state(self.tau.max(0.0)).position;
+            self.history_abs = [self.history_abs[1], positions[0]];
+            self.history_rel = [self.history_rel[1], positions[0] - r0];
+        } else {
+            // IK failed at step k: hold the last pose.
+            self.history_abs = [self.history_abs[1], self.history_abs[1]];
+            self.history_rel = [self.history_rel[1], self.history_rel[1]];
+        }
+
+        // Advance the reference.
+        match self.mode {
+            Mode::Tracking => self.tau += t0,
+            Mode::Stopping => {
+                self.rate = (self.rate - self.rate_drop()).max(0.0);
+                self.tau += self.rate * t0;
+                if self.rate == 0.0 {
+                    self.mode = Mode::Stopped;
+                }
+            }
+            Mode::Stopped => {}
+        }
+        self.k += 1;
+        self.counters.cycles += 1;
+        CycleOutput {
+            joints,
+            positions,
+            sensed,
+            limited,
+            mode: self.mode,
+            ik_error,
+        }
+    }
+}
+
+/// Replaces `None`s: linear between seen neighbours, the nearest seen value at either end, and
+/// `fallback` when nothing was seen.
+fn fill_gaps(values: &mut [Option<f64>], fallback: f64) {
+    let seen: Vec<usize> = (0..values.len()).filter(|&j| values[j].is_some()).collect();
+    let (Some(&first), Some(&last)) = (seen.first(), seen.last()) else {
+        values.iter_mut().for_each(|v| *v = Some(fallback));
+        return;
+    };
+    let (vf, vl) = (values[first].unwrap(), values[last].unwrap());
+    for v in values[..first].iter_mut() {
+        *v = Some(vf);
+    }
+    for v in values[last + 1..].iter_mut() {
+        *v = Some(vl);
+    }
+    for pair in seen.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        let (va, vb) = (values[a].unwrap(), values[b].unwrap());
+        for j in a + 1..b {
+            let f = (j - a) as f64 / (b - a) as f64;
+            values[j] = Some(va + f * (vb - va));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cell::{source_share_dir, CellConfig};
+    use crate::impedance::Method;
+
+    fn generator(method: Method) -> (TrajectoryGenerator, CellConfig) {
+        let cell = CellConfig::from_share_dir(source_share_dir()).unwrap();
+        let mut p = TrajectoryParams::default();
+        p.filter.method = method;
+        let g = TrajectoryGenerator::new(&p, cell.ik.clone(), cell.reference.clone(), cell.start)
+            .unwrap();
+        (g, cell)
+    }
+
+    /// Feeds an observation of `edge(y)` (None where unseen) every cycle, for `cycles` cycles.
+    fn run(
+        g: &mut TrajectoryGenerator,
+        edge: impl Fn(f64) -> Option<f64>,
+        cycles: usize,
+        observe_until: usize,
+    ) -> Vec<CycleOutput> {
+        (0..cycles)
+            .map(|c| {
+                if c < observe_until {
+                    let (first, positions) = g.sample_steps(10);
+                    let xs: Vec<Option<f64>> = positions.iter().map(|p| edge(p.y)).collect();
+                    g.observe(first, &xs);
+                }
+                g.update()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn follows_an_edge_parallel_to_the_reference() {
+        for method in [Method::Explicit, Method::Impedance, Method::Modified] {
+            let (mut g, cell) = generator(method);
+            let x_edge = cell.reference.state(0.0).position.x + 0.01;
+            let out = run(&mut g, |_| Some(x_edge), 300, 300);
+            let last = out.last().unwrap();
+            assert!(
+                (last.positions[0].x - x_edge).abs() < 1e-6,
+                "{method}: {:?}",
+                last.positions[0]
+            );
+            assert!(out
+                .iter()
+                .all(|o| o.ik_error.is_none() && o.joints.len() == 16));
+            // The approach from the reference to the edge respects the acceleration limit.
+            let xs: Vec<f64> = out.iter().map(|o| o.positions[0].x).collect();
+            for w in xs.windows(3) {
+                let a = (w[2] - 2.0 * w[1] + w[0]) / (0.012 * 0.012);
+                assert!(a.abs() <= 4.0 + 1e-6, "{method}: {a}");
+            }
+            assert_eq!(g.counters().stops, 0);
+        }
+    }
+
+    #[test]
+    fn a_lost_edge_is_followed_to_the_end_of_the_horizon_then_the_tool_stops() {
+        let (mut g, cell) = generator(Method::Modified);
+        let x_edge = cell.reference.state(0.0).position.x;
+        // Observations stop at cycle 55, at full speed mid-pass (after the 0.5 s start delay).
+        let out = run(&mut g, |_| Some(x_edge), 400, 55);
+        let stop_at = out.iter().position(|o| o.mode != Mode::Tracking).unwrap();
+        // The last image saw n_i + 10 steps beyond its cycle, minus the one behind.
+        assert!(stop_at > 55 + 25, "stopped at {stop_at}");
+        assert_eq!(out.last().unwrap().mode, Mode::Stopped);
+        // Deceleration along the reference stays within the limit, and the tool comes to rest.
+        let ys: Vec<f64> = out.iter().map(|o| o.positions[0].y).collect();
+        for w in ys[stop_at..].windows(3) {
+            let a = (w[2] - 2.0 * w[1] + w[0]) / (0.012 * 0.012);
+            assert!(a.abs() <= 2.0 * 1.01 + 1e-9, "{a}");
+        }
+        let n = ys.len();
+        assert!((ys[n - 1] - ys[n - 2]).abs() < 1e-12);
+        assert_eq!(g.counters().stops, 1);
+        // Reset and new observations resume tracking.
+        g.reset();
+        let out = run(&mut g, |_| Some(x_edge), 50, 50);
+        assert!(out.iter().all(|o| o.mode == Mode::Tracking));
+    }
+
+    #[test]
+    fn unseen_steps_are_filled_and_counted() {
+        let (mut g, cell) = generator(Method::Modified);
+        let x_edge = cell.reference.state(0.0).position.x + 0.005;
+        // A missing stretch of 2 cm of edge around y = -0.3.
+        let out = run(
+            &mut g,
+            |y| (!(-0.31..-0.29).contains(&y)).then_some(x_edge),
+            200,
+            200,
+        );
+        assert!(g.counters().unseen_steps > 0);
+        let worst = out[100..]
+            .iter()
+            .map(|o| (o.positions[0].x - x_edge).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn parameters_change_live_and_bad_ones_are_refused() {
+        let (mut g, _) = generator(Method::Modified);
+        let mut p = g.params().clone();
+        p.filter.d = [-1.0, 0.0, 0.0];
+        assert!(g.set_params(&p).unwrap_err().to_string().contains("D[0]"));
+        p.filter.d = [0.2, 0.0, 0.0];
+        p.filter.m = [0.01, 0.0, 0.0];
+        g.set_params(&p).unwrap();
+        assert_eq!(g.params().filter.d[0], 0.2);
+        p.max_acceleration = [0.0; 3];
+        assert!(g.set_params(&p).is_err());
+        assert_eq!(g.params().filter.d[0], 0.2);
+    }
+}
