@@ -463,9 +463,9 @@ fn fill_gaps(values: &mut [Option<f64>], fallback: f64) {
     for pair in seen.windows(2) {
         let (a, b) = (pair[0], pair[1]);
         let (va, vb) = (values[a].unwrap(), values[b].unwrap());
-        for j in a + 1..b {
+        for (j, v) in values.iter_mut().enumerate().take(b).skip(a + 1) {
             let f = (j - a) as f64 / (b - a) as f64;
-            values[j] = Some(va + f * (vb - va));
+            *v = Some(va + f * (vb - va));
         }
     }
 }
