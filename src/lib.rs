@@ -1,1 +1,3 @@
 //! edge_servo
+
+pub mod layout;
