@@ -1,5 +1,6 @@
 //! edge_servo
 
 pub mod camera;
+pub mod image;
 pub mod joint_history;
 pub mod layout;
