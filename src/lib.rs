@@ -4,3 +4,4 @@ pub mod camera;
 pub mod image;
 pub mod joint_history;
 pub mod layout;
+pub mod render;
