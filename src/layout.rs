@@ -311,6 +311,8 @@ pub struct TrueEdge {
 const COLLINEAR_TOL: f64 = 1e-9;
 /// Jumps below this [m] are joins, not steps.
 const JOIN_TOL: f64 = 1e-9;
+/// Critical y values closer than this [m] are one.
+const SAME_Y: f64 = 1e-12;
 
 impl TrueEdge {
     /// Computes the edge of the union of counter-clockwise polygons.
@@ -333,7 +335,8 @@ impl TrueEdge {
             }
         }
         critical.sort_by(f64::total_cmp);
-        critical.dedup();
+        // A crossing at a corner comes out a rounding error away from the corner's y.
+        critical.dedup_by(|b, a| *b - *a <= SAME_Y);
 
         let mut raw: Vec<EdgePiece> = Vec::new();
         for w in critical.windows(2) {
@@ -543,6 +546,29 @@ mod tests {
         assert_abs_diff_eq!(e.vertices()[0][1], 0.0, epsilon = 1e-12);
         assert_abs_diff_eq!(e.x_at(-0.25).unwrap(), 0.625, epsilon = 1e-12);
         assert_abs_diff_eq!(e.x_at(0.25).unwrap(), 0.625, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn crossing_at_a_corner_is_one_step() {
+        // The second sheet's lower edge meets the first sheet's slanted edge: the crossing's
+        // computed y differs from the corner's y by rounding, and must not split the edge.
+        let l = layout(vec![
+            vec![
+                [1.1, -1.0],
+                [1.1, 1.0],
+                [0.65, 1.0],
+                [0.5991, 0.1407],
+                [0.65, -1.0],
+            ],
+            vec![
+                [0.598_948_308_340_813_6, 0.032_395_493_791_899_814],
+                [1.05, 0.032_395_493_791_899_814],
+                [1.05, 1.0],
+                [0.598_948_308_340_813_6, 1.0],
+            ],
+        ]);
+        assert_eq!(l.edge().steps().len(), 1);
+        assert_eq!(l.edge().pieces().len(), 2);
     }
 
     #[test]
