@@ -646,6 +646,46 @@ mod tests {
         assert!(e.to_string().contains("/nonexistent/layout.yaml"));
     }
 
+    /// The shipped layouts load, and their edge stays where the KR6 reaches it along the
+    /// default reference line, with the features each is for.
+    #[test]
+    fn shipped_layouts_are_reachable() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/params/layouts");
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "yaml") {
+                let layout = Layout::load(&path).unwrap();
+                for i in -450..=450 {
+                    let y = f64::from(i) * 1e-3;
+                    let x = layout.edge().x_at(y).unwrap();
+                    assert!((0.55..=0.75).contains(&x), "{path:?}: x({y}) = {x}");
+                }
+                // The camera sees 0.25 m beyond the ends of the reference line (+-0.35 m).
+                let (lo, hi) = layout.edge().y_range().unwrap();
+                assert!(lo <= -0.6 && hi >= 0.6, "{path:?}");
+                names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
+            }
+        }
+        names.sort();
+        assert_eq!(names, ["curve", "sheets", "step"]);
+        let load = |name: &str| Layout::load(format!("{dir}/{name}.yaml")).unwrap();
+        let sheets = load("sheets");
+        assert!(sheets.sheets().len() >= 3 && sheets.edge().vertices().len() >= 3);
+        let curve = load("curve");
+        assert!(curve.edge().steps().is_empty() && curve.edge().vertices().len() > 100);
+        let step = load("step");
+        let jumps: Vec<f64> = step
+            .edge()
+            .steps()
+            .iter()
+            .map(|s| s.x_above - s.x_below)
+            .collect();
+        assert_eq!(jumps.len(), 2);
+        assert_abs_diff_eq!(jumps[0], 0.045, epsilon = 1e-9);
+        assert_abs_diff_eq!(jumps[1], -0.035, epsilon = 1e-9);
+    }
+
     #[test]
     fn clockwise_sheets_are_reoriented() {
         let ccw = layout(vec![vec![[0.6, -0.1], [0.9, -0.1], [0.9, 0.1], [0.6, 0.1]]]);
