@@ -375,24 +375,36 @@ impl EdgeExtractor {
         hi: f32,
     ) -> Option<f64> {
         let c = hi - lo;
+        // A pixel far off both its neighbours the same way is a speck (a defective pixel, a
+        // grain of dust): it takes their mean. Monotone transitions are left as they are.
+        let at = |i: usize| -> f32 {
+            let x = at(i) as f32;
+            if i == 0 || i + 1 >= n {
+                return x;
+            }
+            let (a, b) = (at(i - 1) as f32, at(i + 1) as f32);
+            if x + 0.5 * c < a.min(b) || x > a.max(b) + 0.5 * c {
+                0.5 * (a + b)
+            } else {
+                x
+            }
+        };
         let pure_light = hi - 0.2 * c;
         let pure_dark = lo + 0.2 * c;
         let max_window = self.params.max_window as usize;
         let margin = 2;
         let mut a = p0;
-        while a > 0 && p0 - a < max_window && (at(a - 1) as f32) < pure_light {
+        while a > 0 && p0 - a < max_window && at(a - 1) < pure_light {
             a -= 1;
         }
         let mut b = p0;
-        while b + 1 < n && b - p0 < max_window && (at(b + 1) as f32) > pure_dark {
+        while b + 1 < n && b - p0 < max_window && at(b + 1) > pure_dark {
             b += 1;
         }
         let start = a.saturating_sub(margin);
         let end = (b + margin).min(n - 1);
         let k = self.params.level_pixels as usize;
-        let mean = |from: usize, to: usize| {
-            (from..to).map(|i| at(i) as f32).sum::<f32>() / (to - from) as f32
-        };
+        let mean = |from: usize, to: usize| (from..to).map(at).sum::<f32>() / (to - from) as f32;
         let mut light = if start >= 1 {
             mean(start.saturating_sub(k), start)
         } else {
@@ -413,7 +425,7 @@ impl EdgeExtractor {
         if local < 0.5 * c {
             return None;
         }
-        let light_area: f32 = (start..=end).map(|i| (at(i) as f32 - dark) / local).sum();
+        let light_area: f32 = (start..=end).map(|i| (at(i) - dark) / local).sum();
         let s = start as f64 - 0.5 + f64::from(light_area);
         Some(s.clamp(start as f64 - 0.5, end as f64 + 0.5))
     }
