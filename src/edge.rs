@@ -706,3 +706,652 @@ pub fn predict_edge_x(
         Some(pa.x + (y - pa.y) / (pb.y - pa.y) * (pb.x - pa.x))
     }));
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{nominal_camera_pose, CameraIntrinsics};
+    use crate::layout::Layout;
+    use crate::render::{RenderParams, Renderer};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use proptest::prelude::*;
+
+    const W: usize = 640;
+    const H: usize = 480;
+
+    fn cam() -> CameraModel {
+        CameraModel::new(CameraIntrinsics::default()).unwrap()
+    }
+
+    fn tool_pose(x: f64, y: f64) -> Isometry3<f64> {
+        nominal_camera_pose(&Point3::new(x, y, 0.0))
+    }
+
+    fn extractor() -> EdgeExtractor {
+        EdgeExtractor::new(EdgeParams::default()).unwrap()
+    }
+
+    fn render(
+        layout: &Layout,
+        camera: &CameraModel,
+        pose: &Isometry3<f64>,
+        p: RenderParams,
+    ) -> Vec<u8> {
+        let mut img = vec![0u8; camera.width() as usize * camera.height() as usize];
+        let mut r = Renderer::new(camera.clone(), p).unwrap();
+        r.render(layout, pose, 1, &mut img).unwrap();
+        img
+    }
+
+    /// A table and sheet image made by supersampling `dark(u, v)` with `n` x `n` samples per
+    /// pixel, independent of the renderer.
+    fn supersampled(dark: impl Fn(f64, f64) -> bool, n: usize) -> Vec<u8> {
+        let mut img = vec![0u8; W * H];
+        for v in 0..H {
+            for u in 0..W {
+                let mut count = 0;
+                for i in 0..n {
+                    for j in 0..n {
+                        let su = u as f64 - 0.5 + (i as f64 + 0.5) / n as f64;
+                        let sv = v as f64 - 0.5 + (j as f64 + 0.5) / n as f64;
+                        count += usize::from(dark(su, sv));
+                    }
+                }
+                let f = count as f64 / (n * n) as f64;
+                img[v * W + u] = (200.0 - 160.0 * f).round() as u8;
+            }
+        }
+        img
+    }
+
+    /// RMS and max perpendicular distance [m] of points to the layout's edge.
+    fn distances(layout: &Layout, points: &[EdgePoint]) -> (f64, f64) {
+        let d: Vec<f64> = points
+            .iter()
+            .map(|p| layout.edge().distance([p.point.x, p.point.y]))
+            .collect();
+        let rms = (d.iter().map(|d| d * d).sum::<f64>() / d.len() as f64).sqrt();
+        (rms, d.iter().copied().fold(0.0, f64::max))
+    }
+
+    fn sheet_left_of(left: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let mut s = vec![[1.1, left[0][1]], [1.1, left[left.len() - 1][1]]];
+        s.extend(left.iter().rev());
+        s
+    }
+
+    #[test]
+    fn hand_made_image_edge_is_found_to_the_sub_pixel() {
+        // Rows above v = 200.3 are dark: pixel row 200 is 80 % dark, value 72 exactly. Base +x
+        // is up in the image for the nominal pose, so the scan runs upwards from the bottom.
+        let img = supersampled(|_, v| v < 200.3, 10);
+        assert_eq!(img[200 * W], 72);
+        let camera = cam();
+        let pose = tool_pose(0.65, 0.0);
+        let mut ex = extractor();
+        let points = ex
+            .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+            .unwrap();
+        assert_eq!(points.len(), W);
+        for p in points {
+            assert!((p.v - 200.3).abs() < 1e-4, "{p:?}");
+            let expected = camera.pixel_to_plane(&pose, p.u, 200.3, 0.0).unwrap();
+            assert!((p.point - expected).norm() < 1e-7);
+        }
+        // Ordered by increasing y, so by decreasing u (u runs along -y).
+        assert!(points.windows(2).all(|w| w[0].point.y < w[1].point.y));
+        assert_eq!(points[0].u, 639.0);
+    }
+
+    #[test]
+    fn hand_made_angled_edges_and_vertex() {
+        // Edge v(u): rising 0.3 px per column up to a vertex at u = 300, then falling 0.2.
+        let edge = |u: f64| {
+            if u < 300.0 {
+                150.0 + 0.3 * u
+            } else {
+                240.0 - 0.2 * (u - 300.0)
+            }
+        };
+        let img = supersampled(|u, v| v < edge(u), 32);
+        let mut ex = extractor();
+        let points = ex
+            .extract(
+                &ImageView::mono8(640, 480, &img),
+                &cam(),
+                &tool_pose(0.65, 0.0),
+                0.0,
+            )
+            .unwrap();
+        assert_eq!(points.len(), W);
+        for p in points {
+            let tol = if (p.u - 300.0).abs() <= 1.0 {
+                0.1
+            } else {
+                0.02
+            };
+            assert!((p.v - edge(p.u)).abs() < tol, "{p:?} vs {}", edge(p.u));
+        }
+    }
+
+    #[test]
+    fn vertex_step_and_curve_layouts_are_found_on_the_plane() {
+        let camera = cam();
+        let curve: Vec<[f64; 2]> = (-100..=100)
+            .map(|i| {
+                let y = i as f64 * 0.01;
+                [0.65 + 0.03 * (y * 9.0).sin(), y]
+            })
+            .collect();
+        let layouts = [
+            // vertex (DESIGN.md's example)
+            vec![vec![
+                [0.60, -1.0],
+                [0.70, -1.0],
+                [0.70, 1.0],
+                [0.60, 1.0],
+                [0.56, 0.00],
+            ]],
+            // step of 20 mm at y = 0.03
+            vec![
+                vec![[0.64, -1.0], [1.0, -1.0], [1.0, 0.03], [0.64, 0.03]],
+                vec![[0.66, 0.03], [1.0, 0.03], [1.0, 1.0], [0.66, 1.0]],
+            ],
+            // angled straight edge
+            vec![vec![[0.60, -1.0], [1.0, -1.0], [1.0, 1.0], [0.70, 1.0]]],
+            vec![sheet_left_of(&curve)],
+        ];
+        for sheets in layouts {
+            let layout = Layout::from_sheets(0.0, sheets, "t").unwrap();
+            let x = layout.edge().x_at(0.0).unwrap();
+            let pose = tool_pose(x, 0.0);
+            let img = render(&layout, &camera, &pose, RenderParams::default());
+            let mut ex = extractor();
+            let points = ex
+                .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+                .unwrap();
+            assert!(points.len() >= 638);
+            let (rms, max) = distances(&layout, points);
+            assert!(rms < 3e-5 && max < 5e-4, "{rms} {max}");
+            // Away from steps, the x at the point's y is right too.
+            for p in points {
+                if layout
+                    .edge()
+                    .steps()
+                    .iter()
+                    .all(|s| (s.y - p.point.y).abs() > 1e-3)
+                {
+                    let xt = layout.edge().x_at(p.point.y).unwrap();
+                    assert!((p.point.x - xt).abs() < 2e-4, "{p:?} vs {xt}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn prediction_keeps_steps_and_flags_the_unseen() {
+        let camera = cam();
+        let layout = Layout::from_sheets(
+            0.0,
+            vec![
+                vec![[0.64, -1.0], [1.0, -1.0], [1.0, 0.03], [0.64, 0.03]],
+                vec![[0.66, 0.03], [1.0, 0.03], [1.0, 1.0], [0.66, 1.0]],
+            ],
+            "step",
+        )
+        .unwrap();
+        let pose = tool_pose(0.64, 0.0);
+        let mut img = render(&layout, &camera, &pose, RenderParams::default());
+        // Hide a stretch of the edge: columns 100..140 see nothing but table.
+        for row in img.chunks_exact_mut(W) {
+            row[100..140].fill(200);
+        }
+        let mut ex = extractor();
+        let points = ex
+            .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+            .unwrap()
+            .to_vec();
+        assert!(points.iter().all(|p| !(100.0..140.0).contains(&p.u)));
+        // The hidden stretch in base y lies between the points of columns 140 and 99.
+        let y_of = |u: usize| points.iter().find(|p| p.u as usize == u).unwrap().point.y;
+        let (y140, y99) = (y_of(140), y_of(99));
+        assert!(y99 - y140 > 0.03);
+        let hidden = |y: f64| y > y140 && y < y99;
+        // Reference y of 30 steps at 0.7 m/s, starting 0.1 m behind, plus far outside.
+        let mut ys: Vec<f64> = (0..=30).map(|i| -0.1 + 0.0084 * i as f64).collect();
+        ys.extend([0.029, 0.031, 0.15, 0.16, 0.5, -0.5]);
+        let mut out = Vec::new();
+        predict_edge_x(&points, &ys, &PredictionParams::default(), &mut out);
+        assert_eq!(out.len(), ys.len());
+        for (&y, x) in ys.iter().zip(&out) {
+            match x {
+                Some(x) => {
+                    assert!(!hidden(y) && y.abs() < 0.3, "{y} seen");
+                    let expect = if y < 0.03 { 0.64 } else { 0.66 };
+                    if (y - 0.03).abs() > 0.001 {
+                        assert!((x - expect).abs() < 1e-4, "{y}: {x} not {expect}");
+                    } else {
+                        // The one scan line across the step sees both sides.
+                        assert!((0.64 - 1e-4..0.66 + 1e-4).contains(x), "{y}: {x}");
+                    }
+                }
+                None => assert!(hidden(y) || y.abs() > 0.25, "{y} unseen"),
+            }
+        }
+        // The step is a step: 1 mm either side of it (little more than a pixel) the full step
+        // is there.
+        assert!((out[31].unwrap() - 0.64).abs() < 1e-4);
+        assert!((out[32].unwrap() - 0.66).abs() < 1e-4);
+    }
+
+    #[test]
+    fn every_encoding_gives_the_same_edge() {
+        let camera = cam();
+        let layout = Layout::from_sheets(
+            0.0,
+            vec![vec![
+                [0.62, -1.0],
+                [1.0, -1.0],
+                [1.0, 1.0],
+                [0.67, 1.0],
+                [0.64, 0.05],
+            ]],
+            "t",
+        )
+        .unwrap();
+        let pose = tool_pose(0.64, 0.0);
+        let mono = render(&layout, &camera, &pose, RenderParams::realistic(3));
+        let mut ex = extractor();
+        let reference = ex
+            .extract(&ImageView::mono8(640, 480, &mono), &camera, &pose, 0.0)
+            .unwrap()
+            .to_vec();
+        let pad = 7;
+        for (encoding, bpp) in [
+            ("mono16", 2),
+            ("rgb8", 3),
+            ("bgr8", 3),
+            ("rgba8", 4),
+            ("bgra8", 4),
+            ("mono8", 1),
+        ] {
+            for big_endian in [0u8, 1] {
+                let step = W * bpp + pad;
+                let mut data = vec![0xAAu8; step * H];
+                for (v, row) in data.chunks_exact_mut(step).enumerate() {
+                    for u in 0..W {
+                        let g = mono[v * W + u];
+                        let px = &mut row[u * bpp..(u + 1) * bpp];
+                        match encoding {
+                            "mono16" => {
+                                let value = u16::from(g) * 257;
+                                px.copy_from_slice(&if big_endian == 1 {
+                                    value.to_be_bytes()
+                                } else {
+                                    value.to_le_bytes()
+                                });
+                            }
+                            "mono8" => px[0] = g,
+                            _ => {
+                                px[..3].fill(g);
+                                if bpp == 4 {
+                                    px[3] = 255;
+                                }
+                            }
+                        }
+                    }
+                }
+                let img = ImageView {
+                    width: W as u32,
+                    height: H as u32,
+                    encoding,
+                    is_bigendian: big_endian,
+                    step: step as u32,
+                    data: &data,
+                };
+                let points = ex.extract(&img, &camera, &pose, 0.0).unwrap();
+                assert_eq!(points.len(), reference.len(), "{encoding}");
+                for (p, q) in points.iter().zip(&reference) {
+                    assert!(
+                        (p.v - q.v).abs() < 1e-3 && p.u == q.u,
+                        "{encoding}: {p:?} {q:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_images_and_setups_are_errors() {
+        let camera = cam();
+        let pose = tool_pose(0.65, 0.0);
+        let data = vec![0u8; W * H * 4];
+        let ok = ImageView::mono8(640, 480, &data[..W * H]);
+        let mut ex = extractor();
+        let mut check = |img: ImageView, pose: &Isometry3<f64>, z: f64| {
+            ex.extract(&img, &camera, pose, z).unwrap_err()
+        };
+        let e = check(
+            ImageView {
+                encoding: "bayer_rggb8",
+                ..ok
+            },
+            &pose,
+            0.0,
+        );
+        assert!(matches!(
+            e,
+            EdgeError::Image(ImageError::UnsupportedEncoding { .. })
+        ));
+        assert!(e.to_string().contains("bayer_rggb8"));
+        let e = check(ImageView { step: 639, ..ok }, &pose, 0.0);
+        assert!(matches!(
+            e,
+            EdgeError::Image(ImageError::StepTooSmall { .. })
+        ));
+        let e = check(
+            ImageView {
+                data: &data[..W * H - 1],
+                ..ok
+            },
+            &pose,
+            0.0,
+        );
+        assert!(matches!(e, EdgeError::Image(ImageError::DataLength { .. })));
+        let e = check(ImageView { width: 0, ..ok }, &pose, 0.0);
+        assert!(matches!(e, EdgeError::Image(ImageError::ZeroSize { .. })));
+        let e = check(
+            ImageView {
+                width: 1 << 20,
+                ..ok
+            },
+            &pose,
+            0.0,
+        );
+        assert!(matches!(e, EdgeError::Image(ImageError::TooLarge { .. })));
+        let e = check(
+            ImageView {
+                is_bigendian: 2,
+                ..ok
+            },
+            &pose,
+            0.0,
+        );
+        assert!(matches!(
+            e,
+            EdgeError::Image(ImageError::BadEndianFlag { .. })
+        ));
+        let e = check(
+            ImageView {
+                width: 320,
+                height: 240,
+                step: 320,
+                data: &data[..320 * 240],
+                ..ok
+            },
+            &pose,
+            0.0,
+        );
+        assert!(matches!(e, EdgeError::SizeMismatch { width: 320, .. }));
+        // Uniform grey: no contrast.
+        let e = check(ok, &pose, 0.0);
+        assert!(matches!(e, EdgeError::LowContrast { .. }), "{e}");
+        let mut nan = pose;
+        nan.translation.vector.x = f64::NAN;
+        assert_eq!(check(ok, &nan, 0.0), EdgeError::PoseNotFinite);
+        assert_eq!(check(ok, &pose, f64::INFINITY), EdgeError::PoseNotFinite);
+        let up = Isometry3::translation(0.6, 0.0, 0.6);
+        assert!(matches!(
+            check(ok, &up, 0.0),
+            EdgeError::NotFacingPlane { .. }
+        ));
+        // An edge in 10 columns only.
+        let mut few = vec![200u8; W * H];
+        for row in few.chunks_exact_mut(W).take(200) {
+            row[300..310].fill(40);
+        }
+        let e = check(ImageView::mono8(640, 480, &few), &pose, 0.0);
+        assert_eq!(e, EdgeError::TooFewPoints { found: 10, min: 20 });
+        for bad in [
+            EdgeParams {
+                min_contrast: 0.0,
+                ..Default::default()
+            },
+            EdgeParams {
+                confirm: 0,
+                ..Default::default()
+            },
+            EdgeParams {
+                max_window: 100,
+                ..Default::default()
+            },
+            EdgeParams {
+                level_pixels: 0,
+                ..Default::default()
+            },
+            EdgeParams {
+                line_step: 0,
+                ..Default::default()
+            },
+            EdgeParams {
+                outlier_px: f64::NAN,
+                ..Default::default()
+            },
+            EdgeParams {
+                min_points: 1,
+                ..Default::default()
+            },
+        ] {
+            assert!(matches!(
+                EdgeExtractor::new(bad),
+                Err(EdgeError::Param { .. })
+            ));
+        }
+        let bad = PredictionParams {
+            max_gap: 0.0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(EdgeError::Param {
+                name: "max_gap",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn specks_do_not_make_edges() {
+        let camera = cam();
+        let layout = Layout::from_sheets(
+            0.0,
+            vec![vec![[0.65, -1.0], [1.0, -1.0], [1.0, 1.0], [0.65, 1.0]]],
+            "t",
+        )
+        .unwrap();
+        let pose = tool_pose(0.65, 0.0);
+        let mut img = render(&layout, &camera, &pose, RenderParams::realistic(5));
+        // Single dark pixels on the table and light ones on the sheet, every 97th pixel,
+        // and a dark speck of 2 x 2 px.
+        for (i, p) in img.iter_mut().enumerate() {
+            if i % 97 == 0 {
+                *p = if *p > 120 { 30 } else { 210 };
+            }
+        }
+        for v in 400..402 {
+            img[v * W + 50..v * W + 52].fill(40);
+        }
+        let mut ex = extractor();
+        let points = ex
+            .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+            .unwrap();
+        assert!(points.len() > 600, "{}", points.len());
+        let far = points
+            .iter()
+            .filter(|p| (p.point.x - 0.65).abs() > 1e-3)
+            .count();
+        assert_eq!(far, 0);
+    }
+
+    #[test]
+    fn rotated_and_distorted_cameras_scan_the_right_way() {
+        let layout = Layout::from_sheets(
+            0.0,
+            vec![vec![
+                [0.62, -1.0],
+                [1.0, -1.0],
+                [1.0, 1.0],
+                [0.66, 1.0],
+                [0.60, 0.02],
+            ]],
+            "t",
+        )
+        .unwrap();
+        let x0 = layout.edge().x_at(0.0).unwrap();
+        let nominal = tool_pose(x0, 0.0);
+        let distorted = CameraModel::new(CameraIntrinsics {
+            d: vec![-0.12, 0.02, 0.0004, -0.0003, 0.0],
+            ..Default::default()
+        })
+        .unwrap();
+        for (camera, roll) in [
+            (cam(), std::f64::consts::FRAC_PI_2),
+            (cam(), std::f64::consts::PI),
+            (cam(), -std::f64::consts::FRAC_PI_2),
+            (distorted, 0.0),
+        ] {
+            let pose = nominal * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
+            let img = render(&layout, &camera, &pose, RenderParams::default());
+            let mut ex = extractor();
+            let points = ex
+                .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+                .unwrap();
+            assert!(points.len() >= 470, "{roll}: {}", points.len());
+            let (rms, max) = distances(&layout, points);
+            assert!(rms < 3e-5 && max < 4e-4, "{roll}: {rms} {max}");
+            assert!(points.windows(2).all(|w| w[0].point.y < w[1].point.y));
+        }
+    }
+
+    #[test]
+    fn every_nth_line() {
+        let layout = Layout::from_sheets(
+            0.0,
+            vec![vec![[0.65, -1.0], [1.0, -1.0], [1.0, 1.0], [0.65, 1.0]]],
+            "t",
+        )
+        .unwrap();
+        let (camera, pose) = (cam(), tool_pose(0.65, 0.0));
+        let img = render(&layout, &camera, &pose, RenderParams::default());
+        let mut ex = EdgeExtractor::new(EdgeParams {
+            line_step: 4,
+            ..Default::default()
+        })
+        .unwrap();
+        let points = ex
+            .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+            .unwrap();
+        assert_eq!(points.len(), 160);
+        assert!(points.iter().all(|p| p.u as usize % 4 == 0));
+    }
+
+    /// Image columns in which the true edge lies at least 3 px inside the image, scanning up.
+    fn visible_columns(layout: &Layout, camera: &CameraModel, pose: &Isometry3<f64>) -> usize {
+        let dark = |u: f64, v: f64| {
+            let p = camera.pixel_to_plane(pose, u, v, 0.0).unwrap();
+            layout.edge().x_at(p.y).is_some_and(|x| p.x >= x)
+        };
+        (0..W)
+            .filter(|&u| {
+                let first = (0..4 * H).find(|&i| dark(u as f64, (H - 1) as f64 - 0.25 * i as f64));
+                first.is_some_and(|i| (12..4 * H - 12).contains(&i))
+            })
+            .count()
+    }
+
+    /// Random straight-edged sheets with vertices, sometimes a step, seen from camera poses a
+    /// few cm and degrees off the nominal one.
+    fn random_layout() -> impl Strategy<Value = Vec<Vec<[f64; 2]>>> {
+        (
+            proptest::collection::vec((0.58..0.72f64, -0.25..0.25f64), 1..5),
+            proptest::option::of((-0.15..0.15f64, 0.005..0.03f64)),
+        )
+            .prop_map(|(corners, step)| {
+                let mut left = vec![[0.65, -1.0]];
+                let mut mid: Vec<[f64; 2]> = corners.iter().map(|&(x, y)| [x, y]).collect();
+                mid.sort_by(|a, b| a[1].total_cmp(&b[1]));
+                mid.dedup_by(|a, b| (a[1] - b[1]).abs() < 0.01);
+                left.extend(mid);
+                left.push([0.65, 1.0]);
+                let mut sheets = vec![sheet_left_of(&left)];
+                if let Some((y, dx)) = step {
+                    // A rectangle covering the edge above y, pushed towards -x: a step at y.
+                    let edge = Layout::from_sheets(0.0, sheets.clone(), "r").unwrap();
+                    let x = edge.edge().x_at(y).unwrap() - dx;
+                    sheets.push(vec![[x, y], [1.05, y], [1.05, 1.0], [x, 1.0]]);
+                }
+                sheets
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        #[test]
+        fn random_layouts_and_poses_are_sensed_accurately(
+            sheets in random_layout(),
+            tool_y in -0.2..0.2f64,
+            dt in proptest::array::uniform3(-0.03..0.03f64),
+            dr in proptest::array::uniform3(-0.05..0.05f64),
+            noisy in proptest::bool::ANY,
+        ) {
+            let layout = Layout::from_sheets(0.0, sheets, "random").unwrap();
+            let x = layout.edge().x_at(tool_y).unwrap();
+            let pose = Translation3::new(dt[0], dt[1], dt[2])
+                * tool_pose(x, tool_y)
+                * UnitQuaternion::from_euler_angles(dr[0], dr[1], dr[2]);
+            let camera = cam();
+            let params = if noisy { RenderParams::realistic(9) } else { RenderParams::default() };
+            let img = render(&layout, &camera, &pose, params);
+            let mut ex = extractor();
+            let points = ex
+                .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
+                .unwrap();
+            let visible = visible_columns(&layout, &camera, &pose);
+            prop_assert!(visible > 400 && points.len() + 8 >= visible, "{} of {visible}", points.len());
+            let (rms, max) = distances(&layout, points);
+            let bound = if noisy { 3e-4 } else { 1e-4 };
+            prop_assert!(rms < bound && max < 1e-3, "rms {rms} max {max}");
+        }
+
+        /// Garbage in: any header and bytes give a result or an error, never a panic.
+        #[test]
+        fn arbitrary_buffers_never_panic(
+            width in 0u32..80,
+            height in 0u32..80,
+            step_extra in -8i64..16,
+            encoding in proptest::sample::select(vec![
+                "mono8", "mono16", "rgb8", "bgr8", "rgba8", "bgra8", "yuv422", "", "MONO8", "8UC1",
+            ]),
+            is_bigendian in 0u8..3,
+            exact_len in proptest::bool::ANY,
+            bytes in proptest::collection::vec(any::<u8>(), 0..80 * 80 * 4 + 64),
+            z in proptest::sample::select(vec![0.0, 0.3, -1.0, 10.0]),
+        ) {
+            let bpp = Encoding::parse(encoding).map_or(1, Encoding::bytes_per_pixel) as i64;
+            let step = (i64::from(width) * bpp + step_extra).max(0) as u32;
+            let len = if exact_len {
+                (step as usize * height as usize).min(bytes.len())
+            } else {
+                bytes.len()
+            };
+            let img = ImageView { width, height, encoding, is_bigendian, step, data: &bytes[..len] };
+            let camera = CameraModel::new(CameraIntrinsics {
+                width: width.max(1),
+                height: height.max(1),
+                ..Default::default()
+            }).unwrap();
+            let mut ex = extractor();
+            let _ = ex.extract(&img, &camera, &tool_pose(0.65, 0.0), z);
+        }
+    }
+}
