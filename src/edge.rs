@@ -297,7 +297,15 @@ impl EdgeExtractor {
         let data = image.data;
         if encoding == Encoding::Mono8 {
             let geometry = ScanGeometry::new(w, h, step, along_v, reversed);
-            self.scan(data, step, w, h, geometry)?;
+            scan(
+                &self.params,
+                &mut self.candidates,
+                data,
+                step,
+                w,
+                h,
+                geometry,
+            )?;
         } else {
             self.luma.resize(w * h, 0);
             to_luma(
@@ -309,10 +317,15 @@ impl EdgeExtractor {
                 &mut self.luma,
             );
             let geometry = ScanGeometry::new(w, h, w, along_v, reversed);
-            let luma = std::mem::take(&mut self.luma);
-            let result = self.scan(&luma, w, w, h, geometry);
-            self.luma = luma;
-            result?;
+            scan(
+                &self.params,
+                &mut self.candidates,
+                &self.luma,
+                w,
+                w,
+                h,
+                geometry,
+            )?;
         }
         self.reject_outliers();
         self.project(camera, pose, plane_z);
@@ -324,110 +337,6 @@ impl EdgeExtractor {
             });
         }
         Ok(&self.points)
-    }
-
-    /// Steps 2 to 4 of the method: candidates on every scanned line.
-    fn scan<T: Luma>(
-        &mut self,
-        data: &[T],
-        stride: usize,
-        w: usize,
-        h: usize,
-        g: ScanGeometry,
-    ) -> Result<(), EdgeError> {
-        let (lo, hi) = levels(data, stride, w, h);
-        let contrast = (hi - lo) / T::FULL_SCALE;
-        if f64::from(contrast) < self.params.min_contrast {
-            return Err(EdgeError::LowContrast {
-                contrast: contrast.into(),
-                min: self.params.min_contrast,
-            });
-        }
-        let threshold = (0.5 * (lo + hi)).ceil() as u32;
-        let confirm = self.params.confirm as usize;
-        self.candidates.clear();
-        self.candidates.reserve(g.lines);
-        for line in (0..g.lines).step_by(self.params.line_step as usize) {
-            let base = g.base(line);
-            let at = |s: usize| data[(base + s as isize * g.pos_stride) as usize].into();
-            let Some(first_dark) = first_transition(&at, g.positions, threshold, confirm) else {
-                continue;
-            };
-            if let Some(s) = self.refine(&at, g.positions, first_dark, lo, hi) {
-                self.candidates.push(Candidate {
-                    line,
-                    s,
-                    pixel: g.pixel(line, s),
-                    keep: true,
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// Sub-pixel edge position on a line whose first dark pixel is `p0`.
-    fn refine(
-        &self,
-        at: &impl Fn(usize) -> u32,
-        n: usize,
-        p0: usize,
-        lo: f32,
-        hi: f32,
-    ) -> Option<f64> {
-        let c = hi - lo;
-        // A pixel far off both its neighbours the same way is a speck (a defective pixel, a
-        // grain of dust): it takes their mean. Monotone transitions are left as they are.
-        let at = |i: usize| -> f32 {
-            let x = at(i) as f32;
-            if i == 0 || i + 1 >= n {
-                return x;
-            }
-            let (a, b) = (at(i - 1) as f32, at(i + 1) as f32);
-            if x + 0.5 * c < a.min(b) || x > a.max(b) + 0.5 * c {
-                0.5 * (a + b)
-            } else {
-                x
-            }
-        };
-        let pure_light = hi - 0.2 * c;
-        let pure_dark = lo + 0.2 * c;
-        let max_window = self.params.max_window as usize;
-        let margin = 2;
-        let mut a = p0;
-        while a > 0 && p0 - a < max_window && at(a - 1) < pure_light {
-            a -= 1;
-        }
-        let mut b = p0;
-        while b + 1 < n && b - p0 < max_window && at(b + 1) > pure_dark {
-            b += 1;
-        }
-        let start = a.saturating_sub(margin);
-        let end = (b + margin).min(n - 1);
-        let k = self.params.level_pixels as usize;
-        let mean = |from: usize, to: usize| (from..to).map(at).sum::<f32>() / (to - from) as f32;
-        let mut light = if start >= 1 {
-            mean(start.saturating_sub(k), start)
-        } else {
-            hi
-        };
-        let mut dark = if end + 1 < n {
-            mean(end + 1, (end + 1 + k).min(n))
-        } else {
-            lo
-        };
-        if (light - hi).abs() > 0.25 * c {
-            light = hi;
-        }
-        if (dark - lo).abs() > 0.25 * c {
-            dark = lo;
-        }
-        let local = light - dark;
-        if local < 0.5 * c {
-            return None;
-        }
-        let light_area: f32 = (start..=end).map(|i| (at(i) - dark) / local).sum();
-        let s = start as f64 - 0.5 + f64::from(light_area);
-        Some(s.clamp(start as f64 - 0.5, end as f64 + 0.5))
     }
 
     /// Step 5: drops points far from the median of their four neighbouring lines.
@@ -485,6 +394,111 @@ impl EdgeExtractor {
             ok
         });
     }
+}
+
+/// Steps 2 to 4 of the method: candidates on every scanned line.
+fn scan<T: Luma>(
+    params: &EdgeParams,
+    candidates: &mut Vec<Candidate>,
+    data: &[T],
+    stride: usize,
+    w: usize,
+    h: usize,
+    g: ScanGeometry,
+) -> Result<(), EdgeError> {
+    let (lo, hi) = levels(data, stride, w, h);
+    let contrast = (hi - lo) / T::FULL_SCALE;
+    if f64::from(contrast) < params.min_contrast {
+        return Err(EdgeError::LowContrast {
+            contrast: contrast.into(),
+            min: params.min_contrast,
+        });
+    }
+    let threshold = (0.5 * (lo + hi)).ceil() as u32;
+    let confirm = params.confirm as usize;
+    candidates.clear();
+    candidates.reserve(g.lines);
+    for line in (0..g.lines).step_by(params.line_step as usize) {
+        let base = g.base(line);
+        let at = |s: usize| data[(base + s as isize * g.pos_stride) as usize].into();
+        let Some(first_dark) = first_transition(&at, g.positions, threshold, confirm) else {
+            continue;
+        };
+        if let Some(s) = refine(params, &at, g.positions, first_dark, lo, hi) {
+            candidates.push(Candidate {
+                line,
+                s,
+                pixel: g.pixel(line, s),
+                keep: true,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Sub-pixel edge position on a line whose first dark pixel is `p0`.
+fn refine(
+    params: &EdgeParams,
+    at: &impl Fn(usize) -> u32,
+    n: usize,
+    p0: usize,
+    lo: f32,
+    hi: f32,
+) -> Option<f64> {
+    let c = hi - lo;
+    // A pixel far off both its neighbours the same way is a speck (a defective pixel, a
+    // grain of dust): it takes their mean. Monotone transitions are left as they are.
+    let at = |i: usize| -> f32 {
+        let x = at(i) as f32;
+        if i == 0 || i + 1 >= n {
+            return x;
+        }
+        let (a, b) = (at(i - 1) as f32, at(i + 1) as f32);
+        if x + 0.5 * c < a.min(b) || x > a.max(b) + 0.5 * c {
+            0.5 * (a + b)
+        } else {
+            x
+        }
+    };
+    let pure_light = hi - 0.2 * c;
+    let pure_dark = lo + 0.2 * c;
+    let max_window = params.max_window as usize;
+    let margin = 2;
+    let mut a = p0;
+    while a > 0 && p0 - a < max_window && at(a - 1) < pure_light {
+        a -= 1;
+    }
+    let mut b = p0;
+    while b + 1 < n && b - p0 < max_window && at(b + 1) > pure_dark {
+        b += 1;
+    }
+    let start = a.saturating_sub(margin);
+    let end = (b + margin).min(n - 1);
+    let k = params.level_pixels as usize;
+    let mean = |from: usize, to: usize| (from..to).map(at).sum::<f32>() / (to - from) as f32;
+    let mut light = if start >= 1 {
+        mean(start.saturating_sub(k), start)
+    } else {
+        hi
+    };
+    let mut dark = if end + 1 < n {
+        mean(end + 1, (end + 1 + k).min(n))
+    } else {
+        lo
+    };
+    if (light - hi).abs() > 0.25 * c {
+        light = hi;
+    }
+    if (dark - lo).abs() > 0.25 * c {
+        dark = lo;
+    }
+    let local = light - dark;
+    if local < 0.5 * c {
+        return None;
+    }
+    let light_area: f32 = (start..=end).map(|i| (at(i) - dark) / local).sum();
+    let s = start as f64 - 0.5 + f64::from(light_area);
+    Some(s.clamp(start as f64 - 0.5, end as f64 + 0.5))
 }
 
 /// Step 1: which image axis to scan and in which sense, from the projection of base `+x` at
