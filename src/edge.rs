@@ -268,7 +268,8 @@ impl EdgeExtractor {
     }
 
     /// The edge in `image`, taken by `camera` at `pose` (`T_base_camera_optical` at the
-    /// exposure), on the plane `z = plane_z`. Points are ordered by increasing base `y`.
+    /// exposure), on the plane `z = plane_z`. Points are ordered by strictly increasing base
+    /// `y` (one per scan line; a point that would break the order is dropped).
     pub fn extract(
         &mut self,
         image: &ImageView,
