@@ -326,6 +326,53 @@ pub fn nominal_camera_pose(tool: &Point3<f64>) -> Isometry3<f64> {
     )
 }
 
+/// Eqs. (2) and (3): the camera pose `T_c = T_a(q(t)) * aT_c` in the base frame at the exposure
+/// instant `exposure` [s], with the joint angles interpolated there from the timestamped joint
+/// states and the hand-eye transform `aT_c` of the URDF (the fixed joints from the flange to
+/// `camera_frame`).
+pub fn camera_pose_at(
+    model: &crate::kinematics::ArmModel,
+    camera_frame: crate::kinematics::FrameId,
+    history: &crate::joint_history::JointStateHistory,
+    exposure: f64,
+) -> Result<Isometry3<f64>, crate::joint_history::JointHistoryError> {
+    let q = history.at(exposure)?;
+    Ok(model.fk_to(
+        camera_frame,
+        &crate::kinematics::JointVector::from_row_slice(&q),
+    ))
+}
+
+#[cfg(test)]
+mod pose_tests {
+    use super::*;
+    use crate::joint_history::JointStateHistory;
+    use crate::kinematics::{ArmModel, JointVector};
+
+    #[test]
+    fn the_camera_pose_at_an_exposure_is_the_flange_pose_times_the_hand_eye_transform() {
+        let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/kr6r900sixx.urdf");
+        let model = ArmModel::from_urdf_file(urdf, "base_link", "tool0").unwrap();
+        let cam = model.frame("camera_optical_frame").unwrap();
+        let mut h = JointStateHistory::new(16, 0.004).unwrap();
+        let q0 = [0.4, -0.5, 1.3, 0.0, 0.8, 0.4];
+        let q1 = [0.5, -0.45, 1.25, 0.1, 0.85, 0.3];
+        h.push(1.000, q0).unwrap();
+        h.push(1.012, q1).unwrap();
+        // An exposure a quarter of the way between the two joint states.
+        let pose = camera_pose_at(&model, cam, &h, 1.003).unwrap();
+        let q: [f64; 6] = std::array::from_fn(|j| q0[j] + 0.25 * (q1[j] - q0[j]));
+        let q = JointVector::from_row_slice(&q);
+        let hand_eye =
+            model.wrist_offset(model.tip()).unwrap().inverse() * model.wrist_offset(cam).unwrap();
+        let want = model.fk(&q) * hand_eye;
+        assert!((pose.translation.vector - want.translation.vector).norm() < 1e-12);
+        assert!(pose.rotation.angle_to(&want.rotation) < 1e-12);
+        assert!(camera_pose_at(&model, cam, &h, 0.5).is_err());
+        assert!(camera_pose_at(&model, cam, &h, 1.1).is_err());
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
