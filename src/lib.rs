@@ -5,6 +5,7 @@
 
 pub mod camera;
 pub mod cell;
+pub mod config;
 pub mod edge;
 pub mod feedforward;
 pub mod image;
@@ -18,5 +19,6 @@ pub mod plot;
 pub mod reference;
 pub mod render;
 pub mod robot;
+pub mod sim;
 pub mod training;
 pub mod trajectory;

@@ -129,6 +129,9 @@ pub struct CycleOutput {
     pub sensed: Vec<(Vector3<f64>, bool)>,
     /// Per axis: the committed step was moved to the acceleration limit.
     pub limited: [bool; 3],
+    /// Reference position of step k and its reference time (negative during the start delay).
+    pub reference: Vector3<f64>,
+    pub tau: f64,
     pub mode: Mode,
     /// IK failed this cycle at that point of the horizon (0: the robot holds its last command).
     pub ik_error: Option<(usize, IkError)>,
@@ -409,9 +412,10 @@ impl TrajectoryGenerator {
         positions.truncate(joints.len());
 
         // Commit step k: the history the next cycle starts from.
+        let r0 = self.reference.state(self.tau.max(0.0)).position;
+        let tau0 = self.tau;
         if let Some(q0) = joints.first() {
             self.q = *q0;
-            let r0 = self.reference.state(self.tau.max(0.0)).position;
             self.history_abs = [self.history_abs[1], positions[0]];
             self.history_rel = [self.history_rel[1], positions[0] - r0];
         } else {
@@ -439,6 +443,8 @@ impl TrajectoryGenerator {
             positions,
             sensed,
             limited,
+            reference: r0,
+            tau: tau0,
             mode: self.mode,
             ik_error,
         }

@@ -6,8 +6,12 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use edge_servo::cell::{self, CellConfig, CellParams};
+use edge_servo::config::{self, ImpedanceTrajectoryConfig, SimCameraConfig};
+use edge_servo::layout::Layout;
 use edge_servo::params::{self, ParamFile};
+use edge_servo::plot;
 use edge_servo::robot::SimRobotParams;
+use edge_servo::sim::{self, SimObserver, SimulationSetup};
 use edge_servo::training::{self, TrackingErrors, TrainingParams};
 
 #[derive(Parser)]
@@ -23,13 +27,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The whole closed loop in one deterministic process, faster than real time: writes
+    /// metrics.json, plots after the paper's figures 7 and 8, and a bag of every topic.
+    Simulate(SimulateArgs),
     /// Learn the joint feedforward of eq. (1) on the simulated robot and report the tracking
     /// error along the reference motion without feedforward, before and after learning.
     Learn(LearnArgs),
 }
 
 /// Where the parameters come from, shared by the subcommands.
-#[derive(Args)]
+#[derive(Args, Clone)]
 struct ParamArgs {
     /// Package share directory (default: found from the install layout or the source tree).
     #[arg(long)]
@@ -102,11 +109,197 @@ struct LearnArgs {
     json: bool,
 }
 
+#[derive(Args, Clone)]
+struct SimulateArgs {
+    #[command(flatten)]
+    params: ParamArgs,
+    /// Layout file (default: sim_camera's `layout` parameter).
+    #[arg(long)]
+    layout: Option<PathBuf>,
+    /// Filter method of the edge-normal axis: explicit, impedance (3.1) or modified (3.2).
+    #[arg(long)]
+    method: Option<String>,
+    /// D of the edge-normal axis (base x) [s].
+    #[arg(long = "D", value_name = "S")]
+    d: Option<f64>,
+    /// M of the edge-normal axis (base x) [s^2].
+    #[arg(long = "M", value_name = "S2")]
+    m: Option<f64>,
+    /// Passes of the reference motion (a pass is one way).
+    #[arg(long, default_value_t = 4)]
+    passes: usize,
+    /// Time edge extraction and messaging take after an image is published [s].
+    #[arg(long, default_value_t = 0.003)]
+    processing_latency: f64,
+    /// Output directory.
+    #[arg(long, default_value = "out/simulate")]
+    out: PathBuf,
+    /// Print metrics.json to stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Learn(args) => learn(args),
+        Command::Simulate(args) => simulate(args),
     }
+}
+
+/// Loads the five nodes' parameters and the layout the way the nodes do.
+fn simulation_setup(args: &SimulateArgs) -> Result<SimulationSetup> {
+    let share = args.params.share();
+    let extra = &args.params.params;
+    let overrides = args.params.overrides()?;
+    let mut trajectory: ImpedanceTrajectoryConfig =
+        config::load(&share, "impedance_trajectory", extra, &overrides)
+            .context("impedance_trajectory parameters")?;
+    if let Some(m) = &args.method {
+        trajectory.trajectory.filter.method = m.parse()?;
+    }
+    if let Some(d) = args.d {
+        trajectory.trajectory.filter.d[0] = d;
+    }
+    if let Some(m) = args.m {
+        trajectory.trajectory.filter.m[0] = m;
+    }
+    trajectory.trajectory.validate()?;
+    let camera: SimCameraConfig =
+        config::load(&share, "sim_camera", extra, &overrides).context("sim_camera parameters")?;
+    let layout_file = match &args.layout {
+        Some(f) => f.clone(),
+        None => config::resolve(&share, &camera.layout),
+    };
+    let layout = Layout::load(&layout_file)?;
+    Ok(SimulationSetup {
+        robot: config::load(&share, "sim_joint_state", extra, &overrides)
+            .context("sim_joint_state parameters")?,
+        extractor: config::load(&share, "edge_extractor", extra, &overrides)
+            .context("edge_extractor parameters")?,
+        feedforward: config::load(&share, "joint_feedforward", extra, &overrides)
+            .context("joint_feedforward parameters")?,
+        camera,
+        trajectory,
+        layout,
+        passes: args.passes,
+        processing_latency: args.processing_latency,
+    })
+}
+
+/// A progress bar for runs that take more than a moment.
+struct Progress(Option<indicatif::ProgressBar>);
+
+impl SimObserver for Progress {
+    fn progress(&mut self, fraction: f64) {
+        if let Some(bar) = &self.0 {
+            bar.set_position((fraction * 1000.0) as u64);
+            if fraction >= 1.0 {
+                bar.finish_and_clear();
+            }
+        }
+    }
+}
+
+fn simulate(args: SimulateArgs) -> Result<()> {
+    let setup = simulation_setup(&args)?;
+    let share = args.params.share();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bar = (!args.quiet && !args.json).then(|| {
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "simulating [{bar:40}] {percent:>3}% {elapsed}",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        bar
+    });
+    let mut observer = Progress(bar);
+    let started = std::time::Instant::now();
+    let mut result = sim::run(&setup, &share, &mut observer)?;
+    result.metrics.wall_s = started.elapsed().as_secs_f64();
+    let metrics_file = args.out.join("metrics.json");
+    std::fs::write(
+        &metrics_file,
+        serde_json::to_string_pretty(&result.metrics)? + "\n",
+    )
+    .with_context(|| format!("writing {}", metrics_file.display()))?;
+    let m = &result.metrics;
+    let label = format!("{} D = {} s, M = {} s^2, {}", m.method, m.d, m.m, m.layout);
+    let mut plots = Vec::new();
+    for (name, draw) in [
+        (
+            "fig7_path.png",
+            plot::figure7 as fn(&std::path::Path, &[_], &str) -> _,
+        ),
+        ("fig8_edge_distance.png", plot::figure8),
+    ] {
+        let file = args.out.join(name);
+        match draw(&file, &result.trace, &label) {
+            Ok(()) => plots.push(file),
+            Err(e) => eprintln!("warning: {e}"),
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result.metrics)?);
+        return Ok(());
+    }
+    println!(
+        "{label}: {} passes, {:.2} s simulated in {:.2} s ({:.0} x real time)",
+        setup.passes,
+        m.sim_duration_s,
+        m.wall_s,
+        m.sim_duration_s / m.wall_s
+    );
+    println!(
+        "  mean distance to the edge: desired {:.2} mm, actual {:.2} mm (max {:.2} mm)",
+        m.mean_edge_distance_desired_m * 1e3,
+        m.mean_edge_distance_actual_m * 1e3,
+        m.max_edge_distance_actual_m * 1e3
+    );
+    println!(
+        "  tracking error (actual - desired): mean {:.3} mm, max {:.3} mm",
+        m.mean_tracking_error_m * 1e3,
+        m.max_tracking_error_m * 1e3
+    );
+    println!(
+        "  peak desired acceleration {:.2} m/s^2 (x {:.2}), acceleration-limit hits {}, lag {:.3} s",
+        m.peak_cartesian_accel_desired_mps2, m.peak_cartesian_accel_desired_x_mps2, m.accel_limit_hits, m.lag_s
+    );
+    println!(
+        "  peak joint command acceleration [rad/s^2]: {}",
+        m.peak_joint_accel_command_radps2
+            .map(|a| format!("{a:.1}"))
+            .join(", ")
+    );
+    println!(
+        "  images {} ({} without an edge{}), unseen steps {}, stops {}",
+        result.images,
+        result.failed_images,
+        result
+            .first_failure
+            .as_ref()
+            .map(|r| format!(": {r}"))
+            .unwrap_or_default(),
+        result.counters.unseen_steps,
+        result.counters.stops
+    );
+    println!(
+        "  wrote {} and {}",
+        metrics_file.display(),
+        plots
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
 }
 
 fn mm(v: f64) -> String {
