@@ -1,51 +1,72 @@
 //! Every parameter file shipped in `params/` loads into the parameters of the node it is for and
-//! passes that node's validation. A new file must be added here.
+//! passes that node's validation; every layout in `params/layouts/` loads. A new file must be
+//! added here.
 
-use std::path::{Path, PathBuf};
-
-use edge_servo::cell::{default_param_files, source_share_dir, CellConfig, CellParams};
-use edge_servo::feedforward::{FeedforwardGains, JointFeedforward};
-use edge_servo::params::{node_params, ParamFile};
-use edge_servo::robot::{SimRobotParams, SimulatedRobot};
-
-fn load(paths: &[PathBuf]) -> Vec<ParamFile> {
-    paths.iter().map(|p| ParamFile::load(p).unwrap()).collect()
-}
+use edge_servo::camera::CameraModel;
+use edge_servo::cell::{source_share_dir, CellConfig};
+use edge_servo::config::{
+    self, EdgeExtractorConfig, ImpedanceTrajectoryConfig, JointFeedforwardConfig, SimCameraConfig,
+    SimJointStateConfig,
+};
+use edge_servo::edge::EdgeExtractor;
+use edge_servo::feedforward::JointFeedforward;
+use edge_servo::layout::Layout;
+use edge_servo::render::Renderer;
+use edge_servo::robot::SimulatedRobot;
 
 #[test]
 fn every_file_in_params_loads_for_its_node() {
     let share = source_share_dir();
-    let params = share.join("params");
-    let cell_files = default_param_files(&share);
-    let cell_params: CellParams = node_params(&load(&cell_files), "/any_node", &[]).unwrap();
-    let cell = CellConfig::from_params(&cell_params, &share).unwrap();
-    let names = cell.model.joint_names();
-
     let mut seen = Vec::new();
-    for entry in std::fs::read_dir(&params).unwrap() {
+    for entry in std::fs::read_dir(share.join("params")).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().and_then(|e| e.to_str()) != Some("yaml") {
             continue;
         }
-        let name = path.file_name().unwrap().to_str().unwrap().to_string();
-        let mut files = cell_files.clone();
-        files.push(path.clone());
-        let files = load(&files);
-        match name.as_str() {
-            "cell.yaml" | "kr6r900sixx_limits.yaml" => {}
-            "sim_joint_state.yaml" => {
-                let p: SimRobotParams = node_params(&files, "/sim_joint_state", &[]).unwrap();
-                SimulatedRobot::new(&p, cell.limits.clone(), cell.start).unwrap();
+        let node = path.file_stem().unwrap().to_str().unwrap().to_string();
+        match node.as_str() {
+            // Shared by every node: checked through each of them below.
+            "cell" | "kr6r900sixx_limits" => {}
+            "sim_joint_state" => {
+                let c: SimJointStateConfig = config::load(&share, &node, &[], &[]).unwrap();
+                let cell = CellConfig::from_params(&c.cell, &share).unwrap();
+                SimulatedRobot::new(&c.robot, cell.limits, cell.start).unwrap();
             }
-            "joint_feedforward.yaml" => {
-                let g: FeedforwardGains = node_params(&files, "/joint_feedforward", &[]).unwrap();
-                JointFeedforward::new(&g, &names).unwrap();
-                assert_eq!(g.n_d, 15);
+            "sim_camera" => {
+                let c: SimCameraConfig = config::load(&share, &node, &[], &[]).unwrap();
+                CellConfig::from_params(&c.cell, &share).unwrap();
+                let camera = CameraModel::new(c.camera.clone()).unwrap();
+                Renderer::new(camera, c.render.clone()).unwrap();
+                Layout::load(config::resolve(&share, &c.layout)).unwrap();
+                assert!(c.period > 0.0 && c.latency >= 0.0);
             }
-            other => panic!("params/{other} is not covered by this test"),
+            "edge_extractor" => {
+                let c: EdgeExtractorConfig = config::load(&share, &node, &[], &[]).unwrap();
+                CellConfig::from_params(&c.cell, &share).unwrap();
+                EdgeExtractor::new(c.edge.clone()).unwrap();
+            }
+            "impedance_trajectory" => {
+                let c: ImpedanceTrajectoryConfig = config::load(&share, &node, &[], &[]).unwrap();
+                CellConfig::from_params(&c.cell, &share).unwrap();
+                c.trajectory.validate().unwrap();
+                c.prediction.validate().unwrap();
+            }
+            "joint_feedforward" => {
+                let c: JointFeedforwardConfig = config::load(&share, &node, &[], &[]).unwrap();
+                let cell = CellConfig::from_params(&c.cell, &share).unwrap();
+                JointFeedforward::new(&c.gains, &cell.model.joint_names()).unwrap();
+                assert_eq!(c.gains.n_d, 15);
+            }
+            other => panic!("params/{other}.yaml is not covered by this test"),
         }
-        seen.push(name);
+        seen.push(node);
     }
-    assert!(seen.len() >= 4, "{seen:?}");
-    assert!(Path::new(&params.join("fastdds_rclpy.xml")).is_file());
+    assert!(seen.len() >= 7, "{seen:?}");
+    let mut layouts = 0;
+    for entry in std::fs::read_dir(share.join("params/layouts")).unwrap() {
+        Layout::load(entry.unwrap().path()).unwrap();
+        layouts += 1;
+    }
+    assert!(layouts >= 3);
+    assert!(share.join("params/fastdds_rclpy.xml").is_file());
 }
