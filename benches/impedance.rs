@@ -35,9 +35,7 @@ fn filter(c: &mut Criterion) {
 fn control_cycle(c: &mut Criterion) {
     let cell = CellConfig::from_share_dir(source_share_dir()).expect("cell");
     let params = TrajectoryParams::default();
-    let mut g =
-        TrajectoryGenerator::new(&params, cell.ik.clone(), cell.reference.clone(), cell.start)
-            .expect("generator");
+    let mut g = TrajectoryGenerator::new(&params, &cell).expect("generator");
     let names = cell.model.joint_names();
     let gains: FeedforwardGains = edge_servo::params::load_node_params(
         &[source_share_dir().join("params/joint_feedforward.yaml")],

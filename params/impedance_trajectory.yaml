@@ -11,9 +11,12 @@ impedance_trajectory:
     n_i: 25                  # horizon of the sensed path [cycles]
     n_d: 15                  # points of the desired trajectory beyond the current one
     cycle_time: 0.012        # [s]
-    # Cartesian limit of the desired path [m/s^2]. Along the reference line the KR6's joint
-    # limits allow 4.5 to 5.1 m/s^2 in x (joint_a2 binds), 8.4 in y at the ends, 4.0 in z.
-    max_acceleration: [4.0, 8.0, 4.0]
+    # Cartesian limit of the desired path [m/s^2]. Along x the limit actually applied is what
+    # joint_acceleration_fraction of the joint limits leaves after the reference motion's own
+    # acceleration, through the Jacobian (on the reference line the KR6 allows 4.5 to 5.1 m/s^2
+    # in x with nothing else moving, joint_a2 binds); these values cap it.
+    max_acceleration: [8.0, 8.0, 4.0]
+    joint_acceleration_fraction: 0.8   # of each joint's limit the desired path may use
     stop_deceleration: 2.0   # along the reference when the edge is lost [m/s^2]
     start_delay: 0.5         # at rest before the reference motion starts [s]
     prediction:

@@ -3,7 +3,7 @@
 # /camera/camera_info stamped with the exposure time.
 sim_camera:
   ros__parameters:
-    layout: params/layouts/sheets.yaml   # relative to the package share directory
+    layout: params/layouts/figure1.yaml  # relative to the package share directory
     period: 0.020                        # one image field every 20 ms [s]
     latency: 0.004                       # exposure to publication (readout, transfer) [s]
     camera:                              # sensor_msgs/CameraInfo: 640 x 480, sees +-0.25 m of path

@@ -51,7 +51,7 @@ impl Default for SimCameraConfig {
     fn default() -> Self {
         SimCameraConfig {
             cell: CellParams::default(),
-            layout: "params/layouts/sheets.yaml".into(),
+            layout: "params/layouts/figure1.yaml".into(),
             period: 0.020,
             latency: 0.004,
             camera: CameraIntrinsics::default(),

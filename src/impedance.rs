@@ -17,7 +17,8 @@
 //!
 //! All three are linear, so each reduces to a matrix of filter coefficients, computed once for
 //! given n_i, E, D, M, T0 (section 3.3) and applied every cycle as one matrix-vector product per
-//! axis. Only the n_d + 1 rows the feedforward needs are kept.
+//! axis. The output covers the whole horizon x(0) .. x(n_i); a caller that needs fewer rows
+//! (the feedforward needs n_d + 1) passes a shorter output and pays only for those.
 //!
 //! Input layout of every update: `u(-1), u(0), ..., u(n_i), x(-2), x(-1)` (n_i + 4 values per
 //! axis); output: `x(0) .. x(n_d)`. Units: metres, seconds.
@@ -202,7 +203,7 @@ impl ImpedanceParams {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImpedanceFilter {
     params: ImpedanceParams,
-    /// Per axis, row-major (n_d + 1) x (n_i + 4) coefficients.
+    /// Per axis, row-major (n_i + 1) x (n_i + 4) coefficients.
     coeffs: [Vec<f64>; 3],
     /// One axis's inputs, reused every update.
     input: Vec<f64>,
@@ -220,12 +221,12 @@ impl ImpedanceFilter {
                 Method::Impedance => impedance(params.n_i, e, d, m, params.cycle_time),
                 Method::Modified => modified(params.n_i, e, d, m, params.cycle_time),
             };
-            let rows = params.n_d + 1;
-            let mut kept = Vec::with_capacity(rows * full.ncols());
-            for r in 0..rows {
-                kept.extend(full.row(r).iter());
+            // Row-major, so one output row is one contiguous dot product.
+            let mut rows = Vec::with_capacity(full.nrows() * full.ncols());
+            for r in 0..full.nrows() {
+                rows.extend(full.row(r).iter());
             }
-            kept
+            rows
         });
         Ok(ImpedanceFilter {
             params: params.clone(),
@@ -245,8 +246,9 @@ impl ImpedanceFilter {
     }
 
     /// One cycle: `sensed` holds u(-1) .. u(n_i) (n_i + 2 vectors), `history` x(-2), x(-1), all
-    /// relative to the reference; `out` receives x(0) .. x(n_d). Extra entries are ignored and
-    /// missing ones read as the last one given, so a length mistake cannot panic the loop.
+    /// relative to the reference; `out` receives x(0) .. x(out.len() - 1), at most n_i + 1 rows.
+    /// Extra sensed entries are ignored and missing ones read as the last one given, so a length
+    /// mistake cannot panic the loop.
     pub fn update(
         &mut self,
         sensed: &[Vector3<f64>],
@@ -256,7 +258,7 @@ impl ImpedanceFilter {
         let n_in = self.params.n_i + 4;
         let n_sensed = self.params.n_i + 2;
         let last = sensed.last().copied().unwrap_or(history[1]);
-        let rows = (self.params.n_d + 1).min(out.len());
+        let rows = (self.params.n_i + 1).min(out.len());
         for axis in 0..3 {
             // Gather this axis's inputs contiguously so the dot products vectorise.
             let input = &mut self.input;
@@ -384,35 +386,151 @@ fn modified(n_i: usize, e: f64, d: f64, m: f64, t: f64) -> DMatrix<f64> {
     chol.solve(&b)
 }
 
-/// Limits the Cartesian acceleration of a desired path (footnote 1: accelerations beyond the
-/// limit are scaled to the feasible value). `history` holds the last two committed absolute
-/// positions, `path` the new absolute positions for steps 0.. of the horizon; each step whose
-/// second difference exceeds `max_acceleration` on an axis is moved to the limit, forward along
-/// the path. Returns, per axis, whether step 0 (the one committed this cycle) was limited.
+/// Limits the Cartesian acceleration of a desired path (footnote 1 of the paper: accelerations
+/// beyond the limit are scaled to the feasible value), per base axis, in place.
+///
+/// `history` holds the last two committed absolute positions, `path` the new positions for
+/// steps 0.. of the horizon, `max_acceleration` the limit of each step (the last one holds for
+/// any further steps). A path that can be followed exactly from the committed state without
+/// exceeding the limit anywhere on the horizon is left alone. Otherwise the axis is replaced by
+/// the path closest to it in the least squares sense whose every step keeps the limit, with its
+/// velocity at the end of the horizon matched to the original's: a small quadratic programme
+/// over the horizon, solved with `clarabel`. Unlike clipping each step's acceleration, this
+/// anticipates what is coming within the horizon, and rejoins the edge without overshoot.
+///
+/// Returns, per axis, whether step 0 (the one committed this cycle) was changed.
 pub fn limit_acceleration(
     history: &[Vector3<f64>; 2],
     path: &mut [Vector3<f64>],
-    max_acceleration: &Vector3<f64>,
+    max_acceleration: &[Vector3<f64>],
     cycle_time: f64,
 ) -> [bool; 3] {
     let mut limited_now = [false; 3];
+    let n = path.len();
+    if n == 0 {
+        return limited_now;
+    }
     let t2 = cycle_time * cycle_time;
-    let (mut p2, mut p1) = (history[0], history[1]);
-    for (i, p) in path.iter_mut().enumerate() {
-        for axis in 0..3 {
-            let a = (p[axis] - 2.0 * p1[axis] + p2[axis]) / t2;
-            let limit = max_acceleration[axis];
-            if a.abs() > limit {
-                p[axis] = 2.0 * p1[axis] - p2[axis] + a.signum() * limit * t2;
-                if i == 0 {
-                    limited_now[axis] = true;
-                }
-            }
+    for axis in 0..3 {
+        let target: Vec<f64> = path.iter().map(|p| p[axis]).collect();
+        // Per-step bound on the second difference.
+        let bound: Vec<f64> = (0..n)
+            .map(|j| {
+                let l = max_acceleration.get(j).or(max_acceleration.last());
+                l.map_or(f64::INFINITY, |l| l[axis]) * t2
+            })
+            .collect();
+        let (p2, p1) = (history[0][axis], history[1][axis]);
+        let second = |j: usize, x: &[f64]| {
+            let b1 = if j >= 1 { x[j - 1] } else { p1 };
+            let b2 = match j {
+                0 => p2,
+                1 => p1,
+                _ => x[j - 2],
+            };
+            x[j] - 2.0 * b1 + b2
+        };
+        if (0..n).all(|j| second(j, &target).abs() <= bound[j] * (1.0 + 1e-9)) {
+            continue;
         }
-        p2 = p1;
-        p1 = *p;
+        let limited = match closest_feasible(&target, p2, p1, &bound) {
+            Some(x) => x,
+            // The solver failed (it should not): clip each step forward instead.
+            None => clip_forward(&target, p2, p1, &bound),
+        };
+        if (limited[0] - target[0]).abs() > 1e-9 {
+            limited_now[axis] = true;
+        }
+        for (p, x) in path.iter_mut().zip(&limited) {
+            p[axis] = *x;
+        }
     }
     limited_now
+}
+
+/// min sum (x_j - target_j)^2 + w (v_end - v_target_end)^2 subject to
+/// |x_j - 2 x_(j-1) + x_(j-2)| <= bound_j, with x_(-1) = p1, x_(-2) = p2.
+fn closest_feasible(target: &[f64], p2: f64, p1: f64, bound: &[f64]) -> Option<Vec<f64>> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    };
+    let n = target.len();
+    // Objective 1/2 x'Px + q'x: P = 2 I (+ the end-velocity term), upper triangle only.
+    let w_end = if n >= 2 { 10.0 } else { 0.0 };
+    let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut q: Vec<f64> = target.iter().map(|x| -2.0 * x).collect();
+    for j in 0..n {
+        let extra = if n >= 2 && j + 2 >= n {
+            2.0 * w_end
+        } else {
+            0.0
+        };
+        pi.push(j);
+        pj.push(j);
+        pv.push(2.0 + extra);
+    }
+    if n >= 2 {
+        pi.push(n - 2);
+        pj.push(n - 1);
+        pv.push(-2.0 * w_end);
+        let dv = target[n - 1] - target[n - 2];
+        q[n - 2] += 2.0 * w_end * dv;
+        q[n - 1] -= 2.0 * w_end * dv;
+    }
+    let p = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
+    // Constraints A x <= b: the second difference within +-bound, rows for + and -.
+    let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
+    let mut b = vec![0.0; 2 * n];
+    for j in 0..n {
+        let mut constant = 0.0;
+        for (offset, coeff) in [(0usize, 1.0), (1, -2.0), (2, 1.0)] {
+            if j >= offset {
+                let col = j - offset;
+                ai.push(j);
+                aj.push(col);
+                av.push(coeff);
+                ai.push(n + j);
+                aj.push(col);
+                av.push(-coeff);
+            } else {
+                let known = if j + 1 == offset { p1 } else { p2 };
+                constant += coeff * known;
+            }
+        }
+        b[j] = bound[j] - constant;
+        b[n + j] = bound[j] + constant;
+    }
+    let a = CscMatrix::new_from_triplets(2 * n, n, ai, aj, av);
+    let settings = DefaultSettings {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    let cones = [NonnegativeConeT(2 * n)];
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        _ => return None,
+    }
+    // Interior-point answers sit a hair inside or outside the bounds: clip onto them exactly.
+    Some(clip_forward(&solver.solution.x, p2, p1, bound))
+}
+
+/// Each step's second difference clipped to its bound, forward along the path.
+fn clip_forward(target: &[f64], p2: f64, p1: f64, bound: &[f64]) -> Vec<f64> {
+    let (mut b2, mut b1) = (p2, p1);
+    target
+        .iter()
+        .zip(bound)
+        .map(|(&x, &limit)| {
+            let a = (x - 2.0 * b1 + b2).clamp(-limit, limit);
+            let next = 2.0 * b1 - b2 + a;
+            b2 = b1;
+            b1 = next;
+            next
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -668,8 +668,18 @@ mod tests {
             }
         }
         names.sort();
-        assert_eq!(names, ["curve", "sheets", "step"]);
+        assert_eq!(names, ["curve", "figure1", "sheets", "step"]);
         let load = |name: &str| Layout::load(format!("{dir}/{name}.yaml")).unwrap();
+        // Figure 1 of the paper: vertices, no steps, slopes of at most 0.2.
+        let figure1 = load("figure1");
+        assert!(figure1.edge().steps().is_empty());
+        assert!(figure1.edge().vertices().len() >= 7);
+        for w in (-450..=450).collect::<Vec<i32>>().windows(2) {
+            let (y0, y1) = (f64::from(w[0]) * 1e-3, f64::from(w[1]) * 1e-3);
+            let slope =
+                (figure1.edge().x_at(y1).unwrap() - figure1.edge().x_at(y0).unwrap()) / 1e-3;
+            assert!(slope.abs() <= 0.21, "slope {slope} at y = {y0}");
+        }
         let sheets = load("sheets");
         assert!(sheets.sheets().len() >= 3 && sheets.edge().vertices().len() >= 3);
         let curve = load("curve");

@@ -20,5 +20,6 @@ pub mod reference;
 pub mod render;
 pub mod robot;
 pub mod sim;
+pub mod sweep;
 pub mod training;
 pub mod trajectory;

@@ -187,8 +187,14 @@ pub fn figure8(file: &Path, trace: &[CycleSample], title: &str) -> Result<(), Pl
 }
 
 /// Mean distance of the actual path to the edge [mm] against the peak desired acceleration
-/// [m/s^2], one labelled point per run, with the acceleration limit as a vertical line.
-pub fn tradeoff(file: &Path, runs: &[Metrics], limit: f64, title: &str) -> Result<(), PlotError> {
+/// [m/s^2], one labelled point per run, with a fixed acceleration limit as a vertical line if
+/// there is one.
+pub fn tradeoff(
+    file: &Path,
+    runs: &[Metrics],
+    limit: Option<f64>,
+    title: &str,
+) -> Result<(), PlotError> {
     let e = err(file);
     let pts: Vec<(f64, f64, String)> = runs
         .iter()
@@ -200,7 +206,7 @@ pub fn tradeoff(file: &Path, runs: &[Metrics], limit: f64, title: &str) -> Resul
             )
         })
         .collect();
-    let (a0, a1) = range(pts.iter().map(|p| p.0).chain([0.0, limit]), 0.1);
+    let (a0, a1) = range(pts.iter().map(|p| p.0).chain([0.0]).chain(limit), 0.1);
     let (d0, d1) = range(pts.iter().map(|p| p.1).chain([0.0]), 0.1);
     let root = BitMapBackend::new(file, (1000, 650)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
@@ -217,14 +223,16 @@ pub fn tradeoff(file: &Path, runs: &[Metrics], limit: f64, title: &str) -> Resul
         .y_desc("mean distance of the actual path to the edge [mm]")
         .draw()
         .map_err(|x| e(x.to_string()))?;
-    chart
-        .draw_series(LineSeries::new(
-            vec![(limit, d0.max(0.0)), (limit, d1)],
-            RED,
-        ))
-        .map_err(|x| e(x.to_string()))?
-        .label("acceleration limit")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    if let Some(limit) = limit {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(limit, d0.max(0.0)), (limit, d1)],
+                RED,
+            ))
+            .map_err(|x| e(x.to_string()))?
+            .label("acceleration limit")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    }
     chart
         .draw_series(pts.iter().map(|(a, d, label)| {
             EmptyElement::at((*a, *d))

@@ -155,12 +155,7 @@ pub fn run(
     let camera = CameraModel::new(setup.camera.camera.clone())?;
     let mut renderer = Renderer::new(camera.clone(), setup.camera.render.clone())?;
     let mut extractor = EdgeExtractor::new(setup.extractor.edge.clone())?;
-    let mut generator = TrajectoryGenerator::new(
-        &setup.trajectory.trajectory,
-        cell.ik.clone(),
-        cell.reference.clone(),
-        cell.start,
-    )?;
+    let mut generator = TrajectoryGenerator::new(&setup.trajectory.trajectory, &cell)?;
     let feedforward = JointFeedforward::new(&setup.feedforward.gains, &names)?;
     let mut robot = SimulatedRobot::new(&setup.robot.robot, cell.limits.clone(), cell.start)?;
 

@@ -19,6 +19,7 @@ use std::collections::VecDeque;
 use nalgebra::{Isometry3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::cell::CellConfig;
 use crate::impedance::{self, ImpedanceError, ImpedanceFilter, ImpedanceParams};
 use crate::kinematics::{IkError, IkSolver, JointVector};
 use crate::reference::ReferenceMotion;
@@ -47,6 +48,11 @@ pub struct TrajectoryParams {
     pub s_r: [f64; 3],
     /// Cartesian acceleration limit of the desired path per base axis [m/s^2].
     pub max_acceleration: [f64; 3],
+    /// Fraction of each joint's acceleration limit the desired path may use; the rest is left
+    /// to the robot's own dynamics and the feedforward. Along x (the compliant axis) the limit
+    /// is what this fraction of the joint limits leaves after the reference motion's own
+    /// acceleration, through the Jacobian, capped by `max_acceleration`.
+    pub joint_acceleration_fraction: f64,
     /// Deceleration along the reference when the edge is lost for a whole horizon [m/s^2].
     pub stop_deceleration: f64,
     /// Time at rest at the start before the reference motion begins, so the feedforward's
@@ -59,7 +65,8 @@ impl Default for TrajectoryParams {
         TrajectoryParams {
             filter: ImpedanceParams::default(),
             s_r: [0.0; 3],
-            max_acceleration: [4.0, 8.0, 4.0],
+            max_acceleration: [8.0, 8.0, 4.0],
+            joint_acceleration_fraction: 0.8,
             stop_deceleration: 2.0,
             start_delay: 0.5,
         }
@@ -86,6 +93,14 @@ impl TrajectoryParams {
                 name: "max_acceleration",
                 value: format!("{:?}", self.max_acceleration),
                 expected: "three numbers in (0, 1000] m/s^2",
+            });
+        }
+        let f = self.joint_acceleration_fraction;
+        if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+            return Err(TrajectoryError::Range {
+                name: "joint_acceleration_fraction",
+                value: f.to_string(),
+                expected: "in (0, 1]",
             });
         }
         if !(self.stop_deceleration.is_finite() && self.stop_deceleration > 0.0) {
@@ -122,13 +137,15 @@ pub enum Mode {
 pub struct CycleOutput {
     /// Desired joint angles for steps k .. k + n_d (fewer if IK failed part way).
     pub joints: Vec<JointVector>,
-    /// Desired TCP positions for those steps (base frame).
+    /// Desired TCP positions for steps k .. k + n_i (base frame); empty when IK failed at k.
     pub positions: Vec<Vector3<f64>>,
     /// The sensed path used this cycle for steps k - 1 .. k + n_i, absolute (base frame), with
     /// whether each step was seen.
     pub sensed: Vec<(Vector3<f64>, bool)>,
-    /// Per axis: the committed step was moved to the acceleration limit.
+    /// Per axis: the committed step's acceleration is at the limit.
     pub limited: [bool; 3],
+    /// The filter's own (not acceleration-limited) position for step k.
+    pub filtered: Vector3<f64>,
     /// Reference position of step k and its reference time (negative during the start delay).
     pub reference: Vector3<f64>,
     pub tau: f64,
@@ -142,8 +159,10 @@ pub struct CycleOutput {
 pub struct TrajectoryCounters {
     pub cycles: u64,
     pub observations: u64,
-    /// Cycles in which the committed step hit the acceleration limit (any axis).
+    /// Cycles in which the committed step's acceleration was at the limit (any axis).
     pub accel_limit_hits: u64,
+    /// Cycles in which the limit changed the committed step (at the limit, or anticipating it).
+    pub accel_limited_cycles: u64,
     /// Steps of the horizon filled in because the camera did not see them.
     pub unseen_steps: u64,
     pub ik_failures: u64,
@@ -163,11 +182,14 @@ pub struct TrajectoryGenerator {
     tau: f64,
     rate: f64,
     mode: Mode,
-    /// Relative (to the reference) and absolute desired positions of the last two steps.
+    /// The filter's output for the last two steps, relative to the reference (its initial
+    /// conditions), and the committed absolute positions after the acceleration limit.
     history_rel: [Vector3<f64>; 2],
     history_abs: [Vector3<f64>; 2],
     /// Last commanded joint angles (IK seed and continuity).
     q: JointVector,
+    /// The robot's joint acceleration limits [rad/s^2].
+    max_joint_acceleration: JointVector,
     /// Sensed edge x per absolute step, from the newest observation: (first step, values).
     store_start: u64,
     store: VecDeque<Option<f64>>,
@@ -180,15 +202,11 @@ pub struct TrajectoryGenerator {
 }
 
 impl TrajectoryGenerator {
-    /// A generator at rest at the start of `reference`, with the robot at `start` (the IK
-    /// solution of the reference's start pose).
-    pub fn new(
-        params: &TrajectoryParams,
-        ik: IkSolver,
-        reference: ReferenceMotion,
-        start: JointVector,
-    ) -> Result<Self, TrajectoryError> {
+    /// A generator at rest at the start of the cell's reference motion, with the robot at the
+    /// start configuration.
+    pub fn new(params: &TrajectoryParams, cell: &CellConfig) -> Result<Self, TrajectoryError> {
         params.validate()?;
+        let (ik, reference, start) = (cell.ik.clone(), cell.reference.clone(), cell.start);
         let filter = ImpedanceFilter::new(&params.filter)?;
         // The robot is at rest at the start of the reference.
         let p0 = reference.state(0.0).position;
@@ -206,11 +224,12 @@ impl TrajectoryGenerator {
             last_seen: None,
             counters: TrajectoryCounters::default(),
             sensed_rel: vec![Vector3::zeros(); n_i + 2],
-            out_rel: vec![Vector3::zeros(); params.filter.n_d + 1],
+            out_rel: vec![Vector3::zeros(); params.filter.n_i + 1],
             params: params.clone(),
             filter,
             ik,
             reference,
+            max_joint_acceleration: cell.limits.max_acceleration,
         })
     }
 
@@ -247,7 +266,7 @@ impl TrajectoryGenerator {
             self.filter = ImpedanceFilter::new(&params.filter)?;
             self.sensed_rel
                 .resize(params.filter.n_i + 2, Vector3::zeros());
-            self.out_rel.resize(params.filter.n_d + 1, Vector3::zeros());
+            self.out_rel.resize(params.filter.n_i + 1, Vector3::zeros());
         }
         self.params = params.clone();
         Ok(())
@@ -326,6 +345,34 @@ impl TrajectoryGenerator {
         self.last_seen = Some(first + last as u64);
     }
 
+    /// Cartesian acceleration limits for steps k .. k + count: along x what the joints' budget
+    /// leaves after the reference's own acceleration (Jacobian at the current configuration),
+    /// capped by `max_acceleration`; y and z as given.
+    fn acceleration_limits(&self, count: usize) -> Vec<Vector3<f64>> {
+        let cap = Vector3::from(self.params.max_acceleration);
+        let jac = self.ik.model().jacobian(self.ik.target_frame(), &self.q);
+        let Some(inv) = jac.try_inverse() else {
+            return vec![cap; count];
+        };
+        let per_x = inv.column(0).into_owned();
+        let budget = self.max_joint_acceleration * self.params.joint_acceleration_fraction;
+        (0..count)
+            .map(|i| {
+                let tau = self.tau_at(i as i64).max(0.0);
+                let a_ref = self.reference.state(tau).acceleration;
+                let reference = inv.fixed_columns::<3>(0) * a_ref;
+                let mut limit_x = cap.x;
+                for j in 0..6 {
+                    if per_x[j].abs() > 1e-9 {
+                        let left = (budget[j] - reference[j].abs()).max(0.0);
+                        limit_x = limit_x.min(left / per_x[j].abs());
+                    }
+                }
+                Vector3::new(limit_x.max(0.05), cap.y, cap.z)
+            })
+            .collect()
+    }
+
     /// The stored edge x for step `l`, if it was seen.
     fn stored(&self, l: u64) -> Option<f64> {
         l.checked_sub(self.store_start)
@@ -376,7 +423,8 @@ impl TrajectoryGenerator {
 
         self.filter
             .update(&self.sensed_rel, &self.history_rel, &mut self.out_rel);
-        let mut positions: Vec<Vector3<f64>> = (0..=n_d)
+        // The whole horizon goes through the acceleration limit, so it can anticipate.
+        let mut positions: Vec<Vector3<f64>> = (0..=n_i)
             .map(|i| {
                 self.reference
                     .state(self.tau_at(i as i64).max(0.0))
@@ -384,9 +432,16 @@ impl TrajectoryGenerator {
                     + self.out_rel[i]
             })
             .collect();
-        let limit = Vector3::from(self.params.max_acceleration);
-        let limited = impedance::limit_acceleration(&self.history_abs, &mut positions, &limit, t0);
-        if limited.iter().any(|l| *l) {
+        let limits = self.acceleration_limits(n_i + 1);
+        let changed = impedance::limit_acceleration(&self.history_abs, &mut positions, &limits, t0);
+        if changed.iter().any(|c| *c) {
+            self.counters.accel_limited_cycles += 1;
+        }
+        // At the limit: the committed step's acceleration is the limit itself.
+        let a0 = (positions[0] - 2.0 * self.history_abs[1] + self.history_abs[0]) / (t0 * t0);
+        let at_limit: [bool; 3] =
+            std::array::from_fn(|i| changed[i] && a0[i].abs() >= 0.999 * limits[0][i]);
+        if at_limit.iter().any(|l| *l) {
             self.counters.accel_limit_hits += 1;
         }
 
@@ -395,7 +450,7 @@ impl TrajectoryGenerator {
         let mut joints = Vec::with_capacity(n_d + 1);
         let mut q = self.q;
         let mut ik_error = None;
-        for (i, pos) in positions.iter().enumerate() {
+        for (i, pos) in positions.iter().take(n_d + 1).enumerate() {
             let pose = Isometry3::from_parts(Translation3::from(*pos), orientation);
             match self.ik.solve(&pose, &q, t0) {
                 Ok(next) => {
@@ -409,19 +464,22 @@ impl TrajectoryGenerator {
                 }
             }
         }
-        positions.truncate(joints.len());
+        if joints.is_empty() {
+            positions.clear();
+        }
 
-        // Commit step k: the history the next cycle starts from.
+        // The filter's own output is its initial condition next cycle (section 3.3). The
+        // acceleration limit and IK act on a copy: fed back, a limited step would make the
+        // filter replan from it, and the two would chase each other.
         let r0 = self.reference.state(self.tau.max(0.0)).position;
         let tau0 = self.tau;
+        self.history_rel = [self.history_rel[1], self.out_rel[0]];
         if let Some(q0) = joints.first() {
             self.q = *q0;
             self.history_abs = [self.history_abs[1], positions[0]];
-            self.history_rel = [self.history_rel[1], positions[0] - r0];
         } else {
             // IK failed at step k: hold the last pose.
             self.history_abs = [self.history_abs[1], self.history_abs[1]];
-            self.history_rel = [self.history_rel[1], self.history_rel[1]];
         }
 
         // Advance the reference.
@@ -442,7 +500,8 @@ impl TrajectoryGenerator {
             joints,
             positions,
             sensed,
-            limited,
+            limited: at_limit,
+            filtered: r0 + self.history_rel[1],
             reference: r0,
             tau: tau0,
             mode: self.mode,
@@ -486,8 +545,7 @@ mod tests {
         let cell = CellConfig::from_share_dir(source_share_dir()).unwrap();
         let mut p = TrajectoryParams::default();
         p.filter.method = method;
-        let g = TrajectoryGenerator::new(&p, cell.ik.clone(), cell.reference.clone(), cell.start)
-            .unwrap();
+        let g = TrajectoryGenerator::new(&p, &cell).unwrap();
         (g, cell)
     }
 

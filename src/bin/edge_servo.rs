@@ -12,6 +12,7 @@ use edge_servo::params::{self, ParamFile};
 use edge_servo::plot;
 use edge_servo::robot::SimRobotParams;
 use edge_servo::sim::{self, SimObserver, SimulationSetup};
+use edge_servo::sweep;
 use edge_servo::training::{self, TrackingErrors, TrainingParams};
 
 #[derive(Parser)]
@@ -30,6 +31,13 @@ enum Command {
     /// The whole closed loop in one deterministic process, faster than real time: writes
     /// metrics.json, plots after the paper's figures 7 and 8, and a bag of every topic.
     Simulate(SimulateArgs),
+    /// `simulate` over a grid of D and M (figure 9 of the paper, or the paper's comparison of
+    /// figures 7 and 8): a table (markdown and CSV) and a plot of edge distance against
+    /// acceleration.
+    Sweep(SweepArgs),
+    /// Find the D and M (modified method) with the smallest mean distance to the edge that
+    /// never hit the acceleration limit, and print the Pareto front of distance and acceleration.
+    Tune(TuneArgs),
     /// Learn the joint feedforward of eq. (1) on the simulated robot and report the tracking
     /// error along the reference motion without feedforward, before and after learning.
     Learn(LearnArgs),
@@ -142,12 +150,192 @@ struct SimulateArgs {
     quiet: bool,
 }
 
+#[derive(Args)]
+struct SweepArgs {
+    #[command(flatten)]
+    sim: SimulateArgs,
+    /// `figure9`: the modified method over D in {0.02, 0.06, 0.2} s and M in {0.0001, 0.001,
+    /// 0.01} s^2; `paper`: explicit and both methods at the paper's three settings.
+    #[arg(long, default_value = "figure9")]
+    grid: String,
+    /// Parallel runs (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+}
+
+#[derive(Args)]
+struct TuneArgs {
+    #[command(flatten)]
+    sim: SimulateArgs,
+    /// Parallel verification runs (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Learn(args) => learn(args),
         Command::Simulate(args) => simulate(args),
+        Command::Sweep(args) => sweep_cmd(args),
+        Command::Tune(args) => tune(args),
     }
+}
+
+fn jobs(requested: Option<usize>) -> usize {
+    requested.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+fn sweep_cmd(args: SweepArgs) -> Result<()> {
+    let setup = simulation_setup(&args.sim)?;
+    let share = args.sim.params.share();
+    let variants = match args.grid.as_str() {
+        "figure9" => sweep::figure9_variants(),
+        "paper" => sweep::paper_variants(),
+        other => anyhow::bail!("--grid {other}: expected figure9 or paper"),
+    };
+    std::fs::create_dir_all(&args.sim.out)
+        .with_context(|| format!("creating {}", args.sim.out.display()))?;
+    let started = std::time::Instant::now();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = variants.len();
+    let results = sweep::run_all(&setup, &share, &variants, jobs(args.jobs), &|_, v| {
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+        if !args.sim.quiet {
+            eprintln!("[{n}/{total}] {}", v.label());
+        }
+    });
+    let mut rows = Vec::new();
+    for (v, r) in variants.iter().zip(results) {
+        rows.push(r.with_context(|| format!("run {}", v.label()))?);
+    }
+    let md = sweep::markdown(&rows);
+    std::fs::write(args.sim.out.join("sweep.md"), &md)?;
+    std::fs::write(args.sim.out.join("sweep.csv"), sweep::csv(&rows))?;
+    let png = args.sim.out.join("sweep.png");
+    let title = format!(
+        "{} grid, layout {} (x limit from the joint limits)",
+        args.grid, rows[0].layout
+    );
+    if let Err(e) = plot::tradeoff(&png, &rows, None, &title) {
+        eprintln!("warning: {e}");
+    }
+    print!("{md}");
+    println!(
+        "{} runs in {:.1} s; wrote {}/sweep.md, sweep.csv, sweep.png",
+        rows.len(),
+        started.elapsed().as_secs_f64(),
+        args.sim.out.display()
+    );
+    Ok(())
+}
+
+fn tune(args: TuneArgs) -> Result<()> {
+    let setup = simulation_setup(&args.sim)?;
+    let share = args.sim.params.share();
+    let limit = setup.trajectory.trajectory.max_acceleration[0];
+    let log_grid = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
+        (0..n)
+            .map(|i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
+            .collect()
+    };
+    // Coarse grid on the desired path with an ideal camera, then a finer one around the best.
+    let mut candidates = Vec::new();
+    for d in log_grid(0.005, 0.5, 13) {
+        for m in log_grid(1e-5, 0.05, 13) {
+            candidates.push(sweep::evaluate_desired_path(&setup, &share, d, m)?);
+        }
+    }
+    let feasible = |c: &&sweep::Candidate| c.limit_hits == 0;
+    let best = candidates
+        .iter()
+        .filter(feasible)
+        .min_by(|a, b| a.mean_distance_m.total_cmp(&b.mean_distance_m))
+        .copied()
+        .context("no D, M in the grid keeps the desired path within the acceleration limit")?;
+    for d in log_grid(best.d / 1.5, best.d * 1.5, 7) {
+        for m in log_grid(best.m / 1.8, best.m * 1.8, 7) {
+            candidates.push(sweep::evaluate_desired_path(&setup, &share, d, m)?);
+        }
+    }
+    let best = candidates
+        .iter()
+        .filter(feasible)
+        .min_by(|a, b| a.mean_distance_m.total_cmp(&b.mean_distance_m))
+        .copied()
+        .expect("the coarse best is still there");
+    let front = sweep::pareto_front(&candidates);
+    std::fs::create_dir_all(&args.sim.out)
+        .with_context(|| format!("creating {}", args.sim.out.display()))?;
+    let mut csv =
+        String::from("D_s,M_s2,mean_edge_distance_m,peak_filter_accel_x_mps2,limit_hits,pareto\n");
+    for c in &candidates {
+        csv += &format!(
+            "{},{},{:.6},{:.4},{},{}\n",
+            c.d,
+            c.m,
+            c.mean_distance_m,
+            c.peak_accel_x_mps2,
+            c.limit_hits,
+            front.contains(c)
+        );
+    }
+    let csv_file = args.sim.out.join("tune.csv");
+    std::fs::write(&csv_file, csv).with_context(|| format!("writing {}", csv_file.display()))?;
+    println!(
+        "Pareto front of the modified method (desired path, ideal camera, layout {}, x limit {limit} m/s^2):",
+        sim::layout_label(&setup.layout)
+    );
+    println!(
+        "| D [s] | M [s^2] | mean edge distance [mm] | peak filter accel. x [m/s^2] | limit hits |"
+    );
+    println!("|---|---|---|---|---|");
+    for c in &front {
+        println!(
+            "| {:.4} | {:.2e} | {:.2} | {:.2} | {} |",
+            c.d,
+            c.m,
+            c.mean_distance_m * 1e3,
+            c.peak_accel_x_mps2,
+            c.limit_hits
+        );
+    }
+    // Verify the choice in the full closed loop (camera, extraction, feedforward, robot).
+    let variant = sweep::Variant {
+        method: edge_servo::impedance::Method::Modified,
+        d: (best.d * 1e4).round() / 1e4,
+        m: (best.m * 1e7).round() / 1e7,
+    };
+    let results = sweep::run_all(
+        &setup,
+        &share,
+        std::slice::from_ref(&variant),
+        jobs(args.jobs),
+        &|_, _| {},
+    );
+    let verified = results.into_iter().next().expect("one run")?;
+    println!();
+    println!(
+        "Best without a limit hit: D = {} s, M = {} s^2: mean edge distance {:.2} mm on the desired path; \
+         closed loop: desired {:.2} mm, actual {:.2} mm, peak x acceleration {:.2} m/s^2, {} limit hits.",
+        variant.d,
+        variant.m,
+        best.mean_distance_m * 1e3,
+        verified.mean_edge_distance_desired_m * 1e3,
+        verified.mean_edge_distance_actual_m * 1e3,
+        verified.peak_cartesian_accel_desired_x_mps2,
+        verified.accel_limit_hits
+    );
+    println!(
+        "All {} candidates: {}",
+        candidates.len(),
+        csv_file.display()
+    );
+    println!(
+        "Use it: edge_servo simulate --method modified --D {} --M {}   (or ros2 param set /impedance_trajectory D \"[{}, 0.0, 0.0]\")",
+        variant.d, variant.m, variant.d
+    );
+    Ok(())
 }
 
 /// Loads the five nodes' parameters and the layout the way the nodes do.

@@ -289,25 +289,57 @@ fn invalid_parameters_are_refused_with_a_reason() {
 
 #[test]
 fn the_acceleration_limiter_holds_the_limit_and_reports_it() {
-    let history = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.0)];
-    // A 10 mm jump at step 0: 69 m/s^2 in one 12 ms cycle.
-    let mut path = vec![Vector3::new(0.01, 0.0, 0.0); 10];
+    let t = 0.012;
     let limit = Vector3::new(4.0, 4.0, 4.0);
-    let hit = limit_acceleration(&history, &mut path, &limit, 0.012);
-    assert_eq!(hit, [true, false, false]);
-    let mut all = history.to_vec();
-    all.extend(&path);
-    for w in all.windows(3) {
-        let a = (w[2].x - 2.0 * w[1].x + w[0].x) / (0.012 * 0.012);
-        assert!(a.abs() <= 4.0 + 1e-9, "{a}");
+    // The desired path steps by 50 mm (a step in the edge followed by explicit control): the
+    // limited path starts to move before the step (it sees it on the horizon), overshoots by
+    // little and then follows exactly.
+    let target = |k: usize| if k < 10 { 0.0 } else { 0.05 };
+    let mut history = [Vector3::zeros(); 2];
+    let mut committed = Vec::new();
+    let mut hits = 0;
+    for k in 0..120 {
+        let mut path: Vec<Vector3<f64>> = (0..16)
+            .map(|i| Vector3::new(target(k + i), 0.0, 0.0))
+            .collect();
+        let hit = limit_acceleration(&history, &mut path, &[limit], t);
+        assert!(!hit[1] && !hit[2]);
+        hits += hit[0] as usize;
+        committed.push(path[0].x);
+        history = [history[1], path[0]];
     }
-    // A feasible path is left alone.
+    assert!(hits > 5, "{hits}");
+    let mut all = vec![0.0, 0.0];
+    all.extend(&committed);
+    for w in all.windows(3) {
+        let a = (w[2] - 2.0 * w[1] + w[0]) / (t * t);
+        assert!(a.abs() <= 4.0 * (1.0 + 1e-6), "{a}");
+    }
+    let overshoot = committed.iter().fold(0.0_f64, |m, x| m.max(x - 0.05));
+    assert!(overshoot < 0.1 * 0.05, "overshoot {overshoot}");
+    assert!(committed[9] > 0.001, "no anticipation: {}", committed[9]);
+    // The fastest possible transfer of 50 mm at 4 m/s^2 takes 2 sqrt(0.05 / 4) = 0.22 s.
+    let settled = committed
+        .iter()
+        .rposition(|x| (x - 0.05).abs() > 1e-4)
+        .unwrap()
+        + 1;
+    assert!(
+        settled as f64 * t < 0.22 + 0.25,
+        "settled after {} s",
+        settled as f64 * t
+    );
+    assert!(committed[settled..].iter().all(|x| (x - 0.05).abs() < 1e-4));
+    assert!((committed.last().unwrap() - 0.05).abs() < 1e-12);
+
+    // A feasible path is left exactly alone.
+    let history = [Vector3::zeros(); 2];
     let mut smooth: Vec<Vector3<f64>> = (1..10)
         .map(|i| Vector3::new(1e-5 * (i * i) as f64, 0.0, 0.0))
         .collect();
     let before = smooth.clone();
     assert_eq!(
-        limit_acceleration(&history, &mut smooth, &limit, 0.012),
+        limit_acceleration(&history, &mut smooth, &[limit], t),
         [false; 3]
     );
     assert_eq!(smooth, before);
