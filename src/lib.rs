@@ -19,6 +19,7 @@ pub mod plot;
 pub mod reference;
 pub mod render;
 pub mod robot;
+pub mod ros;
 pub mod sim;
 pub mod sweep;
 pub mod training;
