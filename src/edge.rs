@@ -1267,7 +1267,7 @@ mod tests {
             .extract(&ImageView::mono8(640, 480, &img), &camera, &pose, 0.0)
             .unwrap();
         assert_eq!(points.len(), 160);
-        assert!(points.iter().all(|p| p.u as usize % 4 == 0));
+        assert!(points.iter().all(|p| (p.u as usize).is_multiple_of(4)));
     }
 
     /// Image columns in which the true edge lies at least 3 px inside the image, scanning up.

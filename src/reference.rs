@@ -191,7 +191,7 @@ impl ReferenceMotion {
         let local = t - pass * self.pass_time;
         let (s, v, a) = self.profile(local);
         let pass = pass as u64;
-        let (s, sign) = if pass % 2 == 0 {
+        let (s, sign) = if pass.is_multiple_of(2) {
             (s, 1.0)
         } else {
             (self.length - s, -1.0)
