@@ -145,3 +145,108 @@ pub fn resolve(share: &Path, file: &str) -> PathBuf {
         share.join(p)
     }
 }
+
+/// What every node's parameter struct offers the node runtime (`crate::ros::node`).
+pub trait NodeConfig:
+    Serialize + serde::de::DeserializeOwned + Default + Clone + Send + Sync + 'static
+{
+    /// Checks every value against its range, in the node's context (files resolve against the
+    /// share directory). The error names the parameter and what is allowed.
+    fn validate(&self, share: &Path) -> Result<(), String>;
+
+    /// Whether the parameter `name` (dotted) may change while the node runs. Others are
+    /// refused with a reason: they take effect only at start-up.
+    fn live(_name: &str) -> bool {
+        false
+    }
+}
+
+fn cell_ok(cell: &CellParams, share: &Path) -> Result<(), String> {
+    crate::cell::CellConfig::from_params(cell, share)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+impl NodeConfig for SimJointStateConfig {
+    fn validate(&self, share: &Path) -> Result<(), String> {
+        cell_ok(&self.cell, share)?;
+        self.robot.validate().map_err(|e| e.to_string())
+    }
+}
+
+impl NodeConfig for SimCameraConfig {
+    fn validate(&self, share: &Path) -> Result<(), String> {
+        cell_ok(&self.cell, share)?;
+        if !(self.period.is_finite() && (0.001..=1.0).contains(&self.period)) {
+            return Err(format!("period = {} s must be in [0.001, 1]", self.period));
+        }
+        if !(self.latency.is_finite() && (0.0..=1.0).contains(&self.latency)) {
+            return Err(format!("latency = {} s must be in [0, 1]", self.latency));
+        }
+        let camera =
+            crate::camera::CameraModel::new(self.camera.clone()).map_err(|e| e.to_string())?;
+        crate::render::Renderer::new(camera, self.render.clone()).map_err(|e| e.to_string())?;
+        crate::layout::Layout::load(resolve(share, &self.layout))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl NodeConfig for EdgeExtractorConfig {
+    fn validate(&self, share: &Path) -> Result<(), String> {
+        cell_ok(&self.cell, share)?;
+        if !self.plane_z.is_finite() {
+            return Err(format!(
+                "plane_z = {} must be a finite height [m]",
+                self.plane_z
+            ));
+        }
+        if !(self.joint_history.is_finite() && (0.05..=10.0).contains(&self.joint_history)) {
+            return Err(format!(
+                "joint_history = {} s must be in [0.05, 10]",
+                self.joint_history
+            ));
+        }
+        self.edge.validate().map_err(|e| e.to_string())
+    }
+
+    fn live(name: &str) -> bool {
+        name.starts_with("edge.") || name == "plane_z"
+    }
+}
+
+impl NodeConfig for ImpedanceTrajectoryConfig {
+    fn validate(&self, share: &Path) -> Result<(), String> {
+        cell_ok(&self.cell, share)?;
+        self.trajectory.validate().map_err(|e| e.to_string())?;
+        self.prediction.validate().map_err(|e| e.to_string())
+    }
+
+    fn live(name: &str) -> bool {
+        matches!(
+            name,
+            "method"
+                | "E"
+                | "D"
+                | "M"
+                | "s_r"
+                | "max_acceleration"
+                | "joint_acceleration_fraction"
+                | "stop_deceleration"
+        ) || name.starts_with("prediction.")
+    }
+}
+
+impl NodeConfig for JointFeedforwardConfig {
+    fn validate(&self, share: &Path) -> Result<(), String> {
+        let cell =
+            crate::cell::CellConfig::from_params(&self.cell, share).map_err(|e| e.to_string())?;
+        self.gains
+            .validate(&cell.model.joint_names())
+            .map_err(|e| e.to_string())
+    }
+
+    fn live(name: &str) -> bool {
+        name.starts_with("gains.")
+    }
+}

@@ -2,3 +2,4 @@
 //! Only this module and `src/bin` touch `ros2_client`.
 
 pub mod args;
+pub mod parameters;

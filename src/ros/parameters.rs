@@ -1,0 +1,202 @@
+//! A node's parameter struct seen as ROS 2 parameters: nested fields become dotted names
+//! (`edge.min_contrast`, `gains.joint_a1`), numbers, strings, booleans and their arrays the ROS
+//! parameter types. Setting one parameter writes it into the struct's tree, which is then decoded
+//! and validated as a whole, so a refused value changes nothing.
+
+use ros2_client::ParameterValue;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_yaml_ng::{Mapping, Number, Value};
+
+/// The tree of a parameter struct.
+pub fn tree<C: Serialize>(config: &C) -> Result<Value, String> {
+    serde_yaml_ng::to_value(config).map_err(|e| e.to_string())
+}
+
+/// The struct a tree holds.
+pub fn decode<C: DeserializeOwned>(tree: &Value) -> Result<C, String> {
+    serde_yaml_ng::from_value(tree.clone()).map_err(|e| e.to_string())
+}
+
+fn to_parameter(value: &Value) -> Option<ParameterValue> {
+    Some(match value {
+        Value::Bool(b) => ParameterValue::Boolean(*b),
+        Value::Number(n) if n.is_i64() || n.is_u64() => {
+            ParameterValue::Integer(n.as_i64().unwrap_or(i64::MAX))
+        }
+        Value::Number(n) => ParameterValue::Double(n.as_f64().unwrap_or(f64::NAN)),
+        Value::String(s) => ParameterValue::String(s.clone()),
+        Value::Sequence(items) => {
+            if items.iter().all(|v| v.is_bool()) && !items.is_empty() {
+                ParameterValue::BooleanArray(items.iter().filter_map(Value::as_bool).collect())
+            } else if items.iter().all(|v| v.is_string()) && !items.is_empty() {
+                ParameterValue::StringArray(
+                    items
+                        .iter()
+                        .filter_map(|v| v.as_str().map(String::from))
+                        .collect(),
+                )
+            } else if items.iter().all(|v| v.is_i64() || v.is_u64()) && !items.is_empty() {
+                ParameterValue::IntegerArray(items.iter().filter_map(Value::as_i64).collect())
+            } else if items.iter().all(Value::is_number) {
+                // Numbers with a fraction, or an empty list: doubles, the common case here.
+                ParameterValue::DoubleArray(items.iter().filter_map(Value::as_f64).collect())
+            } else {
+                return None;
+            }
+        }
+        _ => return None,
+    })
+}
+
+fn to_value(value: &ParameterValue) -> Option<Value> {
+    Some(match value {
+        ParameterValue::Boolean(b) => Value::Bool(*b),
+        ParameterValue::Integer(i) => Value::Number(Number::from(*i)),
+        ParameterValue::Double(d) => Value::Number(Number::from(*d)),
+        ParameterValue::String(s) => Value::String(s.clone()),
+        ParameterValue::BooleanArray(v) => {
+            Value::Sequence(v.iter().map(|b| Value::Bool(*b)).collect())
+        }
+        ParameterValue::IntegerArray(v) => {
+            Value::Sequence(v.iter().map(|i| Value::Number(Number::from(*i))).collect())
+        }
+        ParameterValue::DoubleArray(v) => {
+            Value::Sequence(v.iter().map(|d| Value::Number(Number::from(*d))).collect())
+        }
+        ParameterValue::StringArray(v) => {
+            Value::Sequence(v.iter().map(|s| Value::String(s.clone())).collect())
+        }
+        ParameterValue::ByteArray(v) => {
+            Value::Sequence(v.iter().map(|b| Value::Number(Number::from(*b))).collect())
+        }
+        ParameterValue::NotSet => return None,
+    })
+}
+
+/// Every leaf of `tree` as (dotted name, ROS value), in the struct's order.
+pub fn flatten(tree: &Value) -> Vec<(String, ParameterValue)> {
+    fn walk(v: &Value, prefix: &str, out: &mut Vec<(String, ParameterValue)>) {
+        match v {
+            Value::Mapping(m) => {
+                for (k, child) in m {
+                    let Some(k) = k.as_str() else { continue };
+                    let name = if prefix.is_empty() {
+                        k.to_string()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(child, &name, out);
+                }
+            }
+            leaf => {
+                if let Some(p) = to_parameter(leaf) {
+                    out.push((prefix.to_string(), p));
+                }
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(tree, "", &mut out);
+    out
+}
+
+/// The leaf at a dotted name.
+pub fn get<'a>(tree: &'a Value, name: &str) -> Option<&'a Value> {
+    name.split('.').try_fold(tree, |node, key| {
+        node.as_mapping()?.get(Value::String(key.into()))
+    })
+}
+
+/// Writes `value` at the dotted `name` of `tree`; the name must exist already.
+pub fn set(tree: &mut Value, name: &str, value: &ParameterValue) -> Result<(), String> {
+    let new = to_value(value).ok_or_else(|| format!("parameter '{name}' cannot be unset"))?;
+    let mut node = tree;
+    let mut keys = name.split('.').peekable();
+    while let Some(key) = keys.next() {
+        let map: &mut Mapping = node
+            .as_mapping_mut()
+            .ok_or_else(|| format!("'{name}' is not a parameter of this node"))?;
+        let slot = map
+            .get_mut(Value::String(key.into()))
+            .ok_or_else(|| format!("'{name}' is not a parameter of this node"))?;
+        if keys.peek().is_none() {
+            *slot = new;
+            return Ok(());
+        }
+        node = slot;
+    }
+    Err(format!("'{name}' is not a parameter of this node"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+    use std::collections::BTreeMap;
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+    struct Inner {
+        min_contrast: f64,
+        confirm: u32,
+    }
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+    struct Demo {
+        method: String,
+        #[serde(rename = "D")]
+        d: [f64; 3],
+        edge: Inner,
+        gains: BTreeMap<String, Vec<f64>>,
+        enabled: bool,
+    }
+
+    #[test]
+    fn round_trip_through_ros_parameters() {
+        let mut demo = Demo {
+            method: "modified".into(),
+            d: [0.06, 0.0, 0.0],
+            edge: Inner {
+                min_contrast: 0.1,
+                confirm: 2,
+            },
+            enabled: true,
+            ..Default::default()
+        };
+        demo.gains.insert("joint_a1".into(), vec![0.5, 1.0]);
+        let t = tree(&demo).unwrap();
+        let flat = flatten(&t);
+        let names: Vec<&str> = flat.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "method",
+                "D",
+                "edge.min_contrast",
+                "edge.confirm",
+                "gains.joint_a1",
+                "enabled"
+            ]
+        );
+        assert_eq!(flat[1].1, ParameterValue::DoubleArray(vec![0.06, 0.0, 0.0]));
+        assert_eq!(flat[3].1, ParameterValue::Integer(2));
+        let mut t2 = t.clone();
+        set(
+            &mut t2,
+            "D",
+            &ParameterValue::DoubleArray(vec![0.2, 0.0, 0.0]),
+        )
+        .unwrap();
+        set(&mut t2, "edge.confirm", &ParameterValue::Integer(3)).unwrap();
+        let back: Demo = decode(&t2).unwrap();
+        assert_eq!(back.d[0], 0.2);
+        assert_eq!(back.edge.confirm, 3);
+        assert!(set(&mut t2, "edge.nope", &ParameterValue::Integer(3)).is_err());
+        // A wrong shape is refused when decoding, before anything changes.
+        set(&mut t2, "D", &ParameterValue::DoubleArray(vec![0.2])).unwrap();
+        assert!(decode::<Demo>(&t2).is_err());
+        assert_eq!(
+            get(&t, "edge.min_contrast").and_then(Value::as_f64),
+            Some(0.1)
+        );
+    }
+}
