@@ -10,5 +10,6 @@ pub mod kinematics;
 pub mod params;
 pub mod reference;
 pub mod robot;
+pub mod ros;
 pub mod training;
 pub mod trajectory;
