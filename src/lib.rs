@@ -3,6 +3,7 @@
 //! feedforward, ...) never touch the middleware or read a clock; `ros` and `src/bin` wrap them in
 //! ROS 2 nodes.
 
+pub mod bag;
 pub mod cell;
 pub mod feedforward;
 pub mod impedance;

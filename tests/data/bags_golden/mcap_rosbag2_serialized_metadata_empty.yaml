@@ -1,0 +1,17 @@
+version: 9
+storage_identifier: mcap
+duration:
+  nanoseconds: 0
+starting_time:
+  nanoseconds_since_epoch: 9223372036854775807
+message_count: 0
+topics_with_message_count:
+  []
+compression_format: ""
+compression_mode: ""
+relative_file_paths:
+  []
+files:
+  []
+custom_data: ~
+ros_distro: ""
