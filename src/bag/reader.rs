@@ -19,7 +19,9 @@ use mcap::records::{op, ChunkIndex, Record};
 
 use super::metadata::{BagMetadata, FileInformation, TopicInformation, TopicMetadata, NO_START};
 use super::qos::{profiles_from_yaml, QosProfile};
-use super::scan::{record_name, Damage, McapFile, RawMessage, MAX_CHUNK_BYTES};
+use super::scan::{
+    chunk_content, chunk_records, record_name, Damage, McapFile, RawMessage, MAX_CHUNK_BYTES,
+};
 use super::{BagError, METADATA_FILE};
 use crate::ros::RosMessage;
 
@@ -318,7 +320,7 @@ impl BagReader {
         BagMetadata {
             version: super::METADATA_VERSION,
             storage_identifier: "mcap".to_owned(),
-            duration_ns: end - start,
+            duration_ns: end.saturating_sub(start),
             starting_time_ns: start,
             message_count: self.message_count(),
             topics_with_message_count: self
@@ -343,7 +345,7 @@ impl BagReader {
                 .iter()
                 .map(|f| {
                     let (start, duration) = match file_span(f) {
-                        Some((a, b)) => (a, b - a),
+                        Some((a, b)) => (a, b.saturating_sub(a)),
                         None => (NO_START, 0),
                     };
                     FileInformation {
@@ -558,18 +560,18 @@ impl ChunkCursor {
             Ok(_) => return Err(error("not a chunk".into())),
             Err(e) => return Err(error(e.to_string())),
         };
-        if header.uncompressed_size > MAX_CHUNK_BYTES {
-            return Err(error(format!(
-                "it claims {} bytes uncompressed, over the {MAX_CHUNK_BYTES}-byte limit",
-                header.uncompressed_size
-            )));
-        }
+        let content = chunk_content(&header, &data).map_err(error)?;
         let mut messages = Vec::new();
-        let reader =
-            mcap::read::ChunkReader::new(header, &data).map_err(|e| error(e.to_string()))?;
-        for record in reader {
-            if let Record::Message { header, data } = record.map_err(|e| error(e.to_string()))? {
-                messages.push((header, data.into_owned()));
+        for record in chunk_records(&content) {
+            let (opcode, body) = record.map_err(error)?;
+            if opcode == op::MESSAGE {
+                match mcap::parse_record(opcode, body) {
+                    Ok(Record::Message { header, data }) => {
+                        messages.push((header, data.into_owned()))
+                    }
+                    Ok(_) => {}
+                    Err(e) => return Err(error(format!("Message record inside: {e}"))),
+                }
             }
         }
         for (header, data) in messages {

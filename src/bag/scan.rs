@@ -10,7 +10,7 @@ use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use mcap::records::{op, ChunkIndex, MetadataIndex, Record, Statistics};
+use mcap::records::{op, ChunkHeader, ChunkIndex, MetadataIndex, Record, Statistics};
 use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use mcap::{Channel, McapError, Schema, Summary, MAGIC};
 
@@ -61,6 +61,76 @@ pub(crate) fn record_name(opcode: u8) -> &'static str {
         op::DATA_END => "DataEnd",
         _ => "unknown",
     }
+}
+
+/// The records of a chunk, uncompressed and checked against the chunk's CRC (when it has
+/// one). Memory is bounded by the chunk's stated uncompressed size, itself at most
+/// [`MAX_CHUNK_BYTES`]; a corrupt record length inside cannot make it allocate more.
+pub(crate) fn chunk_content(header: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    let size = header.uncompressed_size;
+    if size > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "it claims {size} bytes uncompressed, over the {MAX_CHUNK_BYTES}-byte limit"
+        ));
+    }
+    let size = size as usize;
+    let content = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}"))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            lz4::Decoder::new(data)
+                .and_then(|d| d.take(size as u64 + 1).read_to_end(&mut out))
+                .map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("unsupported chunk compression `{other}`")),
+    };
+    if content.len() != size {
+        return Err(format!(
+            "it holds {} bytes uncompressed, not the {size} it claims",
+            content.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&content);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "CRC {crc:08x} of its content is not the {:08x} it claims",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    Ok(content)
+}
+
+/// The records in uncompressed chunk content, as `(opcode, body)`.
+pub(crate) fn chunk_records(content: &[u8]) -> impl Iterator<Item = Result<(u8, &[u8]), String>> {
+    let mut pos = 0usize;
+    std::iter::from_fn(move || {
+        if pos >= content.len() {
+            return None;
+        }
+        let left = content.len() - pos;
+        if left < RECORD_HEADER as usize {
+            pos = content.len();
+            return Some(Err(format!("{left} stray bytes at its end")));
+        }
+        let opcode = content[pos];
+        let mut len = [0u8; 8];
+        len.copy_from_slice(&content[pos + 1..pos + 9]);
+        let len = u64::from_le_bytes(len);
+        if len > (left - RECORD_HEADER as usize) as u64 {
+            pos = content.len();
+            return Some(Err(format!(
+                "a {} record inside claims {len} bytes, more than the chunk holds",
+                record_name(opcode)
+            )));
+        }
+        let body = &content[pos + 9..pos + 9 + len as usize];
+        pos += 9 + len as usize;
+        Some(Ok((opcode, body)))
+    })
 }
 
 /// A message found by a scan: channel, log time, publish time, data.
@@ -539,27 +609,19 @@ impl Scanner {
             Ok(_) => return Err("not a chunk".into()),
             Err(e) => return Err(e.to_string()),
         };
-        if header.uncompressed_size > MAX_CHUNK_BYTES {
-            return Err(format!(
-                "it claims {} bytes uncompressed, over the {MAX_CHUNK_BYTES}-byte limit",
-                header.uncompressed_size
-            ));
-        }
-        if header.compression.is_empty() && header.uncompressed_size != data.len() as u64 {
-            return Err(format!(
-                "uncompressed chunk of {} bytes claims {}",
-                data.len(),
-                header.uncompressed_size
-            ));
-        }
+        let content = chunk_content(&header, &data)?;
         let mut messages: Vec<RawMessage> = Vec::new();
         let mut definitions = Vec::new();
-        let reader =
-            mcap::read::ChunkReader::new(header.clone(), &data).map_err(|e| e.to_string())?;
         let mut failure = None;
-        for record in reader {
-            match record {
-                Ok(Record::Message { header, data }) => messages.push((
+        for record in chunk_records(&content) {
+            let parsed = record.and_then(|(opcode, body)| match opcode {
+                op::MESSAGE | op::SCHEMA | op::CHANNEL => mcap::parse_record(opcode, body)
+                    .map(Some)
+                    .map_err(|e| format!("{} record inside: {e}", record_name(opcode))),
+                _ => Ok(None),
+            });
+            match parsed {
+                Ok(Some(Record::Message { header, data })) => messages.push((
                     header.channel_id,
                     header.log_time,
                     header.publish_time,
@@ -569,10 +631,10 @@ impl Scanner {
                         Vec::new()
                     },
                 )),
-                Ok(r @ (Record::Schema { .. } | Record::Channel(_))) => definitions.push(r),
-                Ok(_) => {}
+                Ok(Some(r)) => definitions.push(r.into_owned()),
+                Ok(None) => {}
                 Err(e) => {
-                    failure = Some(e.to_string());
+                    failure = Some(e);
                     break;
                 }
             }

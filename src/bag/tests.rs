@@ -612,21 +612,62 @@ fn corrupt_files_give_errors_that_name_file_and_record_never_panics() {
         "{text}"
     );
 
-    // Flipped bytes anywhere: open and read never panic.
-    let mut rng = 0x1234_5678_u64;
-    for _ in 0..400 {
-        rng = rng
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let at = (rng >> 33) as usize % buf.len();
-        let mut b = buf.clone();
-        b[at] ^= 1 << ((rng >> 20) % 8);
-        std::fs::write(&bad, &b).unwrap();
-        if let Ok(reader) = BagReader::open(&bad) {
-            for m in reader.messages() {
-                if m.is_err() {
-                    break;
+    // Flipped bytes anywhere, in plain and compressed files, also cut short: opening,
+    // reading, repairing never panic nor allocate without bound.
+    for (i, compression) in [
+        ChunkCompression::None,
+        ChunkCompression::Zstd,
+        ChunkCompression::Lz4,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let dir = tmp.path().join(format!("fuzz{i}"));
+        let options = BagWriterOptions {
+            compression,
+            ..small_chunks()
+        };
+        write_sample(&dir, options, 60);
+        let buf = std::fs::read(mcap_path(&dir)).unwrap();
+        let mut rng = 0x9e37_79b9_7f4a_7c15_u64 + i as u64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        };
+        let repair_dir = tmp.path().join("fuzz_repair");
+        for k in 0..300 {
+            let mut b = buf.clone();
+            for _ in 0..1 + next() % 3 {
+                let at = next() as usize % b.len();
+                if k % 3 == 0 {
+                    b[at] = next() as u8;
+                } else {
+                    b[at] ^= 1 << (next() % 8);
                 }
+            }
+            if k % 5 == 0 {
+                b.truncate(next() as usize % b.len());
+            }
+            std::fs::write(&bad, &b).unwrap();
+            if let Ok(reader) = BagReader::open(&bad) {
+                for m in reader.messages() {
+                    match m {
+                        Ok(m) => {
+                            let _ = m.decode::<JointState>();
+                        }
+                        Err(_) => break,
+                    }
+                }
+                let _ = reader.storage_metadata();
+            }
+            if k % 10 == 0 {
+                let _ = std::fs::remove_dir_all(&repair_dir);
+                std::fs::create_dir(&repair_dir).unwrap();
+                std::fs::write(repair_dir.join("fuzz_repair_0.mcap"), &b).unwrap();
+                let _ = repair(&repair_dir);
+                let _ = info(&repair_dir);
             }
         }
     }
