@@ -64,7 +64,7 @@ fn write_sample(dir: &Path, options: BagWriterOptions, n: u64) -> Vec<Written> {
     };
     for k in 0..n {
         let t = T0 + k * 4_000_000;
-        if k % 3 == 0 {
+        if k.is_multiple_of(3) {
             let m = JointState {
                 header: header(t, ""),
                 name: (1..=6).map(|i| format!("joint_a{i}")).collect(),
@@ -84,7 +84,7 @@ fn write_sample(dir: &Path, options: BagWriterOptions, n: u64) -> Vec<Written> {
                 c.to_cdr().unwrap(),
             );
         }
-        if k % 5 == 0 {
+        if k.is_multiple_of(5) {
             let m = Image {
                 header: header(t, "camera_optical_frame"),
                 height: 16,
@@ -113,8 +113,8 @@ fn write_sample(dir: &Path, options: BagWriterOptions, n: u64) -> Vec<Written> {
                 ],
                 pixel_u: vec![1.0, 2.0, 3.0],
                 pixel_v: vec![4.0, 5.0, 6.0],
-                valid: k % 10 != 0,
-                reason: if k % 10 == 0 {
+                valid: !k.is_multiple_of(10),
+                reason: if k.is_multiple_of(10) {
                     "test".into()
                 } else {
                     String::new()
@@ -637,17 +637,17 @@ fn corrupt_files_give_errors_that_name_file_and_record_never_panics() {
             rng
         };
         let repair_dir = tmp.path().join("fuzz_repair");
-        for k in 0..300 {
+        for k in 0..300u32 {
             let mut b = buf.clone();
             for _ in 0..1 + next() % 3 {
                 let at = next() as usize % b.len();
-                if k % 3 == 0 {
+                if k.is_multiple_of(3) {
                     b[at] = next() as u8;
                 } else {
                     b[at] ^= 1 << (next() % 8);
                 }
             }
-            if k % 5 == 0 {
+            if k.is_multiple_of(5) {
                 b.truncate(next() as usize % b.len());
             }
             std::fs::write(&bad, &b).unwrap();
@@ -662,7 +662,7 @@ fn corrupt_files_give_errors_that_name_file_and_record_never_panics() {
                 }
                 let _ = reader.storage_metadata();
             }
-            if k % 10 == 0 {
+            if k.is_multiple_of(10) {
                 let _ = std::fs::remove_dir_all(&repair_dir);
                 std::fs::create_dir(&repair_dir).unwrap();
                 std::fs::write(repair_dir.join("fuzz_repair_0.mcap"), &b).unwrap();

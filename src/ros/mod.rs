@@ -1,10 +1,10 @@
-//! The ROS 2 side of edge_servo: the wire structs of the messages the package speaks
-//! ([`msg`]), their CDR encoding ([`cdr`]), their `.msg` definitions with the `ros2msg` schema
-//! text and RIHS01 type hash ([`msgdef`], [`interfaces`]).
-//!
-//! Only this module and `src/bin/` touch `ros2_client`. Units and frames of each field are
-//! those of the ROS message definition (SI, REP 103); the structs carry no computation.
+//! The ROS 2 side: command-line arguments ([`args`]), the wire structs of the messages the
+//! package speaks ([`msg`]), their CDR encoding ([`cdr`]), their `.msg` definitions with the
+//! `ros2msg` schema text and RIHS01 type hash ([`msgdef`], [`interfaces`]), parameters and the
+//! node helper. Only this module and `src/bin` touch `ros2_client`. Units and frames of each
+//! message field are those of the ROS message definition (SI, REP 103).
 
+pub mod args;
 pub mod cdr;
 pub mod interfaces;
 pub mod msg;

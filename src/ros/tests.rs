@@ -26,7 +26,7 @@ impl Cdr {
         Cdr(cdr::CDR_LE_HEADER.to_vec())
     }
     fn align(&mut self, n: usize) -> &mut Self {
-        while (self.0.len() - 4) % n != 0 {
+        while !(self.0.len() - 4).is_multiple_of(n) {
             self.0.push(0);
         }
         self
