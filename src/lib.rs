@@ -3,6 +3,7 @@
 //! camera, edge extraction, impedance filter, feedforward, ...) never touch the middleware or read
 //! a clock; `ros` and `src/bin` wrap them in ROS 2 nodes.
 
+pub mod bag;
 pub mod camera;
 pub mod cell;
 pub mod config;
