@@ -6,13 +6,16 @@
 
 pub mod args;
 pub mod cdr;
+pub mod convert;
 pub mod interfaces;
 pub mod msg;
 pub mod msgdef;
 pub mod parameters;
+pub mod timing;
 
 pub use cdr::CdrError;
 pub use interfaces::{msg_text, RosMessage};
 
+pub mod node;
 #[cfg(test)]
 mod tests;

@@ -1,0 +1,131 @@
+//! `sim_joint_state`: the simulated robot, the clock of the cell. Every cycle (12 ms, or 4 ms in
+//! RSI's fast mode) it takes the newest joint position command from
+//! `/forward_position_controller/commands`, advances the simulated arm by one cycle and
+//! publishes `/joint_states` stamped with the cycle time. Without commands it holds the last one
+//! (at start: the start pose of the reference motion). Malformed commands are dropped and
+//! counted.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use edge_servo::cell::CellConfig;
+use edge_servo::config::SimJointStateConfig;
+use edge_servo::robot::SimulatedRobot;
+use edge_servo::ros::convert::{time, JointOrder};
+use edge_servo::ros::msg::{DiagnosticStatus, Float64MultiArray, JointState};
+use edge_servo::ros::node::{reliable_qos, RosNode};
+use edge_servo::ros::timing::{sleep_until, PeriodStats};
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sim_joint_state: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let mut node = RosNode::<SimJointStateConfig>::init("sim_joint_state")?;
+    let config = node.config();
+    let cell = CellConfig::from_params(&config.cell, node.share())?;
+    let order = JointOrder::new(cell.model.joint_names());
+    let mut robot = SimulatedRobot::new(&config.robot, cell.limits.clone(), cell.start)?;
+    let states = node.publisher::<JointState>("/joint_states", &reliable_qos(10))?;
+    let commands = node.subscription::<Float64MultiArray>(
+        "/forward_position_controller/commands",
+        &reliable_qos(10),
+    )?;
+    let period = config.robot.cycle_time;
+    node.info(&format!(
+        "simulated {} at {:.1} ms cycles, starting at the reference's start {:?}",
+        cell.model.source(),
+        period * 1e3,
+        cell.start.as_slice()
+    ));
+
+    let mut command = cell.start;
+    let mut state = robot.measure();
+    let (mut received, mut rejected, mut missed, mut since_command) = (0u64, 0u64, 0u64, 0u64);
+    let mut last_error = String::new();
+    let mut wake = PeriodStats::new(period, 2000);
+    let start = Instant::now();
+    let t_start = node.now();
+    let mut next_diag = start;
+    let mut k: u64 = 0;
+    while node.running() {
+        node.poll_clock();
+        let stamp = if node.use_sim_time() {
+            node.stamp()
+        } else {
+            time(t_start + k as f64 * period)
+        };
+        let _ = states.publish(order.to_joint_state(stamp, &state.position, &state.velocity));
+
+        // The command for this cycle is the newest that arrives before it ends.
+        let deadline = start + Duration::from_secs_f64((k + 1) as f64 * period);
+        sleep_until(deadline);
+        wake.tick(Instant::now());
+        let mut got = false;
+        while let Ok(Some((msg, _))) = commands.take() {
+            match order.command(&msg.data) {
+                Ok(q) => {
+                    command = q;
+                    got = true;
+                    received += 1;
+                }
+                Err(e) => {
+                    rejected += 1;
+                    last_error = e.to_string();
+                }
+            }
+        }
+        if got {
+            since_command = 0;
+        } else {
+            missed += 1;
+            since_command += 1;
+        }
+        state = robot.step(&command);
+        k += 1;
+
+        let now = Instant::now();
+        if now >= next_diag {
+            next_diag = now + Duration::from_secs(1);
+            let c = robot.counters();
+            let (level, message) = if rejected > 0 && !last_error.is_empty() {
+                (
+                    DiagnosticStatus::WARN,
+                    format!("dropped malformed commands: {last_error}"),
+                )
+            } else if received > 0 && since_command > 10 {
+                (
+                    DiagnosticStatus::WARN,
+                    format!("no command for {since_command} cycles, holding the last one"),
+                )
+            } else {
+                (DiagnosticStatus::OK, "running".to_string())
+            };
+            node.diagnostics(
+                level,
+                &message,
+                &[
+                    ("cycles", k.to_string()),
+                    ("cycle_time_s", period.to_string()),
+                    ("commands_received", received.to_string()),
+                    ("commands_rejected", rejected.to_string()),
+                    ("cycles_without_command", missed.to_string()),
+                    ("wake_deviation_p50_p99_max_us", wake.deviation.summary_us()),
+                    ("accel_saturation_steps", format!("{:?}", c.acceleration)),
+                    ("velocity_saturation_steps", format!("{:?}", c.velocity)),
+                    ("position_limit_steps", format!("{:?}", c.position)),
+                ],
+            );
+            last_error.clear();
+        }
+    }
+    node.shutdown();
+    Ok(())
+}

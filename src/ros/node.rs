@@ -1,0 +1,495 @@
+//! The runtime every edge_servo node shares: the standard ROS arguments, parameters from the
+//! package's files, `--params-file` and `-p`, declared through the ROS 2 parameter services
+//! with validation, `use_sim_time` with `/clock`, logging to `/rosout` and stderr,
+//! `/diagnostics`, and a clean exit on SIGINT and SIGTERM so peers see the node leave.
+//!
+//! What ros2-client leaves to its user, found out in `/work/notes/ros2-client.md` and handled
+//! here: it reads neither `ROS_DOMAIN_ID` nor the localhost-only settings; its own `/clock`
+//! listener uses the wrong type for a real ROS `/clock`; a SIGINT must be taken on one thread
+//! with the signals blocked everywhere else before DDS starts its threads.
+
+use std::net::Ipv4Addr;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{anyhow, Context as _, Result};
+use ros2_client::builtin_interfaces::Time;
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::{Context, NodeLoggingHandle, Publisher, RosoutRaw, Subscription};
+use ros2_client::log::LogLevel as RosLogLevel;
+use ros2_client::qos::{Durability, History, WhenFull};
+use ros2_client::{Name, NodeName, NodeOptions, ParameterValue, QosProfile};
+use serde::{Deserialize, Serialize};
+use serde_yaml_ng::Value;
+
+use crate::cell;
+use crate::config::NodeConfig;
+use crate::params::{self, ParamFile};
+use crate::ros::args::{self, LogLevel, RosArgs};
+use crate::ros::msg::{Clock, DiagnosticArray, DiagnosticStatus, Header, KeyValue};
+use crate::ros::parameters;
+use crate::ros::RosMessage;
+
+/// Sensor data: best effort, keep the last few (REP 2003).
+pub fn sensor_qos() -> QosProfile {
+    QosProfile::default()
+        .reliability_best_effort()
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 5 })
+}
+
+/// State, trajectories and commands: reliable, but a publisher never blocks the control loop
+/// when a subscriber stops acknowledging (it fails at once and the loop goes on).
+pub fn reliable_qos(depth: usize) -> QosProfile {
+    QosProfile::default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+/// The node's parameters plus the one ros2-client handles itself.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(default)]
+struct WithSimTime<C> {
+    #[serde(flatten)]
+    config: C,
+    use_sim_time: bool,
+}
+
+/// Parameters shared between the parameter callbacks (spinner thread) and the node's loop.
+struct ParamState<C> {
+    tree: Value,
+    config: C,
+    version: u64,
+}
+
+/// The simulated clock fed by `/clock`, or none.
+#[derive(Debug, Default)]
+struct SimClock {
+    enabled: AtomicBool,
+    nanos: AtomicI64,
+}
+
+/// A running node.
+pub struct RosNode<C: NodeConfig> {
+    default_name: String,
+    fqn: String,
+    args: RosArgs,
+    share: PathBuf,
+    ctx: Option<Context>,
+    node: Option<ros2_client::dds::Node>,
+    spinner: Option<std::thread::JoinHandle<()>>,
+    running: Arc<AtomicBool>,
+    params: Arc<Mutex<ParamState<C>>>,
+    seen_version: u64,
+    clock: Arc<SimClock>,
+    clock_sub: Option<Subscription<Clock>>,
+    logger: NodeLoggingHandle,
+    diagnostics: Option<Publisher<DiagnosticArray>>,
+}
+
+fn block_term_signals() -> libc::sigset_t {
+    // SAFETY: plain libc calls on a zeroed, locally owned sigset; run before threads exist.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut());
+        set
+    }
+}
+
+/// Whether DDS should stay on the loopback interface: `ROS_LOCALHOST_ONLY=1` (Humble) or
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (Jazzy).
+pub fn localhost_only() -> bool {
+    std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v == "1")
+        || std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            .is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"))
+}
+
+/// `ROS_DOMAIN_ID`, 0 by default.
+pub fn domain_id() -> Result<u16> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(v) if v.trim().is_empty() => Ok(0),
+        Ok(v) => match v.trim().parse::<u16>() {
+            Ok(d) if d <= 232 => Ok(d),
+            _ => Err(anyhow!("ROS_DOMAIN_ID = '{v}' must be a number in 0..=232")),
+        },
+    }
+}
+
+/// A DDS participant for one node.
+pub fn make_context() -> Result<Context> {
+    let mut builder = DomainParticipantBuilder::new(domain_id()?);
+    if localhost_only() {
+        builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+    }
+    let participant = builder.build().context("creating the DDS participant")?;
+    Context::from_domain_participant(participant).context("creating the ROS 2 context")
+}
+
+fn ros_level(level: LogLevel) -> RosLogLevel {
+    match level {
+        LogLevel::Debug => RosLogLevel::Debug,
+        LogLevel::Info => RosLogLevel::Info,
+        LogLevel::Warn => RosLogLevel::Warn,
+        LogLevel::Error => RosLogLevel::Error,
+        LogLevel::Fatal => RosLogLevel::Fatal,
+    }
+}
+
+impl<C: NodeConfig> RosNode<C> {
+    /// Starts a node from the process's command line: arguments, parameters, DDS, parameter
+    /// services, `/clock`, `/diagnostics`, signal handling. `default_name` is the node name
+    /// unless `__node` renames it.
+    pub fn init(default_name: &str) -> Result<Self> {
+        let argv: Vec<String> = std::env::args().skip(1).collect();
+        Self::init_from(default_name, &argv)
+    }
+
+    /// As [`Self::init`], with the arguments given.
+    pub fn init_from(default_name: &str, argv: &[String]) -> Result<Self> {
+        let sigset = block_term_signals();
+        let running = Arc::new(AtomicBool::new(true));
+        {
+            let running = running.clone();
+            std::thread::Builder::new()
+                .name("signals".into())
+                .spawn(move || loop {
+                    let mut sig = 0;
+                    // SAFETY: sigwait on the set blocked above.
+                    unsafe { libc::sigwait(&sigset, &mut sig) };
+                    running.store(false, Ordering::SeqCst);
+                })
+                .context("starting the signal thread")?;
+        }
+        let args = args::parse(argv)?;
+        let share = cell::find_share_dir();
+        let fqn = args.node_fqn(default_name);
+
+        // Parameters: the package's files, the user's files, then -p.
+        let mut paths = crate::config::node_param_files(&share, default_name, &[]);
+        paths.extend(args.params_files.iter().cloned());
+        let files = paths
+            .iter()
+            .map(ParamFile::load)
+            .collect::<Result<Vec<_>, _>>()?;
+        let loaded: WithSimTime<C> =
+            params::node_params(&files, &fqn, &args.param_overrides(default_name))?;
+        loaded
+            .config
+            .validate(&share)
+            .map_err(|e| anyhow!("{fqn}: {e}"))?;
+        let tree = parameters::tree(&loaded.config).map_err(|e| anyhow!("{fqn}: {e}"))?;
+        let state = Arc::new(Mutex::new(ParamState {
+            tree: tree.clone(),
+            config: loaded.config.clone(),
+            version: 0,
+        }));
+        let clock = Arc::new(SimClock::default());
+        clock.enabled.store(loaded.use_sim_time, Ordering::SeqCst);
+
+        // The validator tries a value on a copy; the set action applies it.
+        let validator = {
+            let state = state.clone();
+            let share = share.clone();
+            move |name: &str, value: &ParameterValue| -> Result<(), String> {
+                if name == "use_sim_time" {
+                    return Ok(());
+                }
+                let st = state
+                    .lock()
+                    .map_err(|_| "parameter state poisoned".to_string())?;
+                let mut tree = st.tree.clone();
+                parameters::set(&mut tree, name, value)?;
+                // The value it has already (the declaration itself, or a repeated set).
+                if tree == st.tree {
+                    return Ok(());
+                }
+                if !C::live(name) {
+                    return Err(format!(
+                        "parameter '{name}' takes effect only at start-up; restart the node with -p {name}:=..."
+                    ));
+                }
+                let config: C = parameters::decode(&tree).map_err(|e| format!("{name}: {e}"))?;
+                config.validate(&share)
+            }
+        };
+        let set_action = {
+            let state = state.clone();
+            let clock = clock.clone();
+            move |name: &str, value: &ParameterValue| -> Result<(), String> {
+                if name == "use_sim_time" {
+                    if let ParameterValue::Boolean(b) = value {
+                        clock.enabled.store(*b, Ordering::SeqCst);
+                    }
+                    return Ok(());
+                }
+                let mut st = state
+                    .lock()
+                    .map_err(|_| "parameter state poisoned".to_string())?;
+                let mut tree = st.tree.clone();
+                parameters::set(&mut tree, name, value)?;
+                let config: C = parameters::decode(&tree)?;
+                if tree != st.tree {
+                    st.tree = tree;
+                    st.config = config;
+                    st.version += 1;
+                }
+                Ok(())
+            }
+        };
+        let mut options = NodeOptions::new()
+            .enable_rosout(args.rosout_logs)
+            .start_parameter_services(true);
+        for (name, value) in parameters::flatten(&tree) {
+            options = options.declare_parameter(&name, value);
+        }
+        options = options
+            .parameter_validator(Box::new(validator))
+            .parameter_set_action(Box::new(set_action));
+
+        let ctx = make_context()?;
+        let node_name = NodeName::new(args.namespace(), args.node_name(default_name))
+            .map_err(|e| anyhow!("node name {fqn}: {e:?}"))?;
+        let mut node = ctx
+            .new_node(node_name, options)
+            .map_err(|e| anyhow!("creating node {fqn}: {e:?}"))?;
+        if loaded.use_sim_time {
+            node.set_parameter("use_sim_time", ParameterValue::Boolean(true))
+                .map_err(|e| anyhow!("use_sim_time: {e}"))?;
+        }
+        let spin = node
+            .spinner()
+            .map_err(|e| anyhow!("starting the spinner of {fqn}: {e:?}"))?
+            .spin();
+        let spinner = std::thread::Builder::new()
+            .name("ros-spin".into())
+            .spawn(move || {
+                let _ = futures::executor::block_on(spin);
+            })
+            .context("starting the spinner thread")?;
+        let logger = node.logging_handle();
+        let mut this = RosNode {
+            default_name: default_name.into(),
+            fqn,
+            args,
+            share,
+            ctx: Some(ctx),
+            node: Some(node),
+            spinner: Some(spinner),
+            running,
+            params: state,
+            seen_version: 0,
+            clock,
+            clock_sub: None,
+            logger,
+            diagnostics: None,
+        };
+        this.clock_sub = Some(this.subscription::<Clock>("/clock", &sensor_qos())?);
+        this.diagnostics =
+            Some(this.publisher::<DiagnosticArray>("/diagnostics", &reliable_qos(10))?);
+        this.info(&format!(
+            "started (domain {}, {}, parameters from {})",
+            domain_id().unwrap_or(0),
+            if localhost_only() {
+                "localhost only"
+            } else {
+                "all interfaces"
+            },
+            paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+        Ok(this)
+    }
+
+    fn node_mut(&mut self) -> &mut ros2_client::dds::Node {
+        self.node.as_mut().expect("the node lives until shutdown")
+    }
+
+    /// The fully qualified node name.
+    pub fn fqn(&self) -> &str {
+        &self.fqn
+    }
+
+    /// The package share directory the parameters came from.
+    pub fn share(&self) -> &Path {
+        &self.share
+    }
+
+    /// A topic name after namespace expansion and remapping.
+    pub fn topic(&self, name: &str) -> String {
+        self.args.resolve_topic(&self.default_name, name)
+    }
+
+    fn name_of(&self, topic: &str) -> Result<Name> {
+        let full = self.topic(topic);
+        let (ns, base) = full.rsplit_once('/').unwrap_or(("", &full));
+        Name::new(if ns.is_empty() { "/" } else { ns }, base)
+            .map_err(|e| anyhow!("topic name {full}: {e:?}"))
+    }
+
+    /// A publisher of `M` on `topic` (remapped).
+    pub fn publisher<M: RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> Result<Publisher<M>> {
+        let name = self.name_of(topic)?;
+        let node = self.node_mut();
+        let t = node
+            .create_topic(&name, M::message_type_name(), qos)
+            .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+        node.create_publisher::<M>(&t, None)
+            .map_err(|e| anyhow!("publisher on {topic}: {e:?}"))
+    }
+
+    /// A subscription to `M` on `topic` (remapped).
+    pub fn subscription<M: RosMessage + 'static>(
+        &mut self,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> Result<Subscription<M>> {
+        let name = self.name_of(topic)?;
+        let node = self.node_mut();
+        let t = node
+            .create_topic(&name, M::message_type_name(), qos)
+            .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
+        node.create_subscription::<M>(&t, None)
+            .map_err(|e| anyhow!("subscription to {topic}: {e:?}"))
+    }
+
+    /// False once SIGINT or SIGTERM arrived.
+    pub fn running(&self) -> bool {
+        self.running.load(Ordering::SeqCst)
+    }
+
+    /// Whether the node follows `/clock`.
+    pub fn use_sim_time(&self) -> bool {
+        self.clock.enabled.load(Ordering::SeqCst)
+    }
+
+    /// Reads what arrived on `/clock`; call it in the node's loop.
+    pub fn poll_clock(&mut self) {
+        if let Some(sub) = &self.clock_sub {
+            while let Ok(Some((c, _))) = sub.take() {
+                self.clock.nanos.store(c.clock.to_nanos(), Ordering::SeqCst);
+            }
+        }
+    }
+
+    /// ROS time now [s]: the newest `/clock` with `use_sim_time`, else the system clock.
+    pub fn now(&self) -> f64 {
+        self.stamp().to_nanos() as f64 * 1e-9
+    }
+
+    /// ROS time now as a message stamp.
+    pub fn stamp(&self) -> Time {
+        if self.use_sim_time() {
+            Time::from_nanos(self.clock.nanos.load(Ordering::SeqCst))
+        } else {
+            Time::now()
+        }
+    }
+
+    /// The current parameters.
+    pub fn config(&self) -> C {
+        self.params.lock().expect("parameter state").config.clone()
+    }
+
+    /// The parameters, when they changed since the last call.
+    pub fn poll_config(&mut self) -> Option<C> {
+        let st = self.params.lock().expect("parameter state");
+        (st.version != self.seen_version).then(|| {
+            self.seen_version = st.version;
+            st.config.clone()
+        })
+    }
+
+    /// Logs to stderr and `/rosout` at `level`, if the log level lets it through.
+    pub fn log(&self, level: LogLevel, msg: &str) {
+        if level < self.args.log_level {
+            return;
+        }
+        if self.args.stdout_logs {
+            let t = Time::now().to_nanos() as f64 * 1e-9;
+            let name = self.fqn.trim_start_matches('/');
+            eprintln!(
+                "[{}] [{t:.6}] [{name}]: {msg}",
+                format!("{level:?}").to_uppercase()
+            );
+        }
+        if self.args.rosout_logs {
+            self.logger.rosout_raw(
+                self.stamp(),
+                ros_level(level),
+                self.logger.base_name(),
+                msg,
+                file!(),
+                "edge_servo",
+                line!(),
+            );
+        }
+    }
+
+    pub fn info(&self, msg: &str) {
+        self.log(LogLevel::Info, msg);
+    }
+
+    pub fn warn(&self, msg: &str) {
+        self.log(LogLevel::Warn, msg);
+    }
+
+    pub fn error(&self, msg: &str) {
+        self.log(LogLevel::Error, msg);
+    }
+
+    /// Publishes one status on `/diagnostics`: the node's name, a level
+    /// ([`DiagnosticStatus::OK`] ...), a message and its counters.
+    pub fn diagnostics(&self, level: u8, message: &str, values: &[(&str, String)]) {
+        let Some(publisher) = &self.diagnostics else {
+            return;
+        };
+        let status = DiagnosticStatus {
+            level,
+            name: self.fqn.trim_start_matches('/').to_string(),
+            message: message.into(),
+            hardware_id: "edge_servo".into(),
+            values: values
+                .iter()
+                .map(|(k, v)| KeyValue {
+                    key: (*k).into(),
+                    value: v.clone(),
+                })
+                .collect(),
+        };
+        let _ = publisher.publish(DiagnosticArray {
+            header: Header {
+                stamp: self.stamp(),
+                frame_id: String::new(),
+            },
+            status: vec![status],
+        });
+    }
+
+    /// Leaves the ROS graph cleanly: endpoints, node, spinner, then the participant, with a short
+    /// grace so the last samples and the goodbye reach the peers.
+    pub fn shutdown(mut self) {
+        self.info("shutting down");
+        self.clock_sub = None;
+        self.diagnostics = None;
+        drop(self.node.take());
+        if let Some(spinner) = self.spinner.take() {
+            let _ = spinner.join();
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        drop(self.ctx.take());
+    }
+}

@@ -1,0 +1,128 @@
+//! Timing of the nodes' loops: sleeping to absolute deadlines (a relative sleep after the work
+//! drifts without bound) and percentiles of periods and latencies over a recent window, for
+//! `/diagnostics` and the measurement commands.
+
+use std::time::{Duration, Instant};
+
+/// Sleeps until `deadline` (returns at once if it has passed).
+pub fn sleep_until(deadline: Instant) {
+    let now = Instant::now();
+    if deadline > now {
+        std::thread::sleep(deadline - now);
+    }
+}
+
+/// The last `capacity` samples of a quantity, with percentiles.
+#[derive(Debug, Clone)]
+pub struct Window {
+    samples: Vec<f64>,
+    next: usize,
+    capacity: usize,
+    count: u64,
+    max: f64,
+}
+
+impl Window {
+    pub fn new(capacity: usize) -> Self {
+        Window {
+            samples: Vec::with_capacity(capacity),
+            next: 0,
+            capacity: capacity.max(1),
+            count: 0,
+            max: f64::NEG_INFINITY,
+        }
+    }
+
+    pub fn push(&mut self, v: f64) {
+        if self.samples.len() < self.capacity {
+            self.samples.push(v);
+        } else {
+            self.samples[self.next] = v;
+        }
+        self.next = (self.next + 1) % self.capacity;
+        self.count += 1;
+        self.max = self.max.max(v);
+    }
+
+    /// Samples ever pushed.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Largest sample ever pushed.
+    pub fn max(&self) -> Option<f64> {
+        (self.count > 0).then_some(self.max)
+    }
+
+    /// The `p`-th percentile (0..=100) of the window, nearest rank.
+    pub fn percentile(&self, p: f64) -> Option<f64> {
+        if self.samples.is_empty() {
+            return None;
+        }
+        let mut sorted = self.samples.clone();
+        sorted.sort_by(f64::total_cmp);
+        let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+        Some(sorted[rank.clamp(1, sorted.len()) - 1])
+    }
+
+    /// `p50 / p99 / max` in microseconds for a window of seconds, for diagnostics.
+    pub fn summary_us(&self) -> String {
+        match (self.percentile(50.0), self.percentile(99.0), self.max()) {
+            (Some(a), Some(b), Some(c)) => {
+                format!("{:.0} / {:.0} / {:.0}", a * 1e6, b * 1e6, c * 1e6)
+            }
+            _ => "-".into(),
+        }
+    }
+}
+
+/// The deviations of a periodic event from its period [s].
+#[derive(Debug, Clone)]
+pub struct PeriodStats {
+    period: f64,
+    last: Option<Instant>,
+    pub deviation: Window,
+}
+
+impl PeriodStats {
+    pub fn new(period: f64, window: usize) -> Self {
+        PeriodStats {
+            period,
+            last: None,
+            deviation: Window::new(window),
+        }
+    }
+
+    /// The event happened now.
+    pub fn tick(&mut self, now: Instant) {
+        if let Some(last) = self.last {
+            let dt = now.duration_since(last).as_secs_f64();
+            self.deviation.push((dt - self.period).abs());
+        }
+        self.last = Some(now);
+    }
+
+    /// Time since the last event.
+    pub fn since_last(&self, now: Instant) -> Option<Duration> {
+        self.last.map(|l| now.duration_since(l))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_of_a_window() {
+        let mut w = Window::new(100);
+        for i in 1..=200 {
+            w.push(i as f64);
+        }
+        // Only the last 100 (101..=200) are kept; the maximum is of all.
+        assert_eq!(w.percentile(50.0), Some(150.0));
+        assert_eq!(w.percentile(99.0), Some(199.0));
+        assert_eq!(w.percentile(100.0), Some(200.0));
+        assert_eq!(w.count(), 200);
+        assert_eq!(Window::new(4).percentile(50.0), None);
+    }
+}
