@@ -98,7 +98,7 @@ pub struct ImpedanceTrajectoryConfig {
 }
 
 /// `joint_feedforward`: eq. (1), one command per cycle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct JointFeedforwardConfig {
     #[serde(flatten)]
@@ -106,6 +106,26 @@ pub struct JointFeedforwardConfig {
     /// n_d and gains.<joint>.
     #[serde(flatten)]
     pub gains: FeedforwardGains,
+    /// `forward_command`: std_msgs/Float64MultiArray on /forward_position_controller/commands
+    /// (ros2_control forward_command_controller); `joint_trajectory`: the compensated trajectory
+    /// on /joint_trajectory_controller/joint_trajectory (joint_trajectory_controller).
+    pub output: String,
+    /// Control cycle [s].
+    pub cycle_time: f64,
+    /// With no joint state for this long the node stops commanding [s].
+    pub joint_state_timeout: f64,
+}
+
+impl Default for JointFeedforwardConfig {
+    fn default() -> Self {
+        JointFeedforwardConfig {
+            cell: CellParams::default(),
+            gains: FeedforwardGains::default(),
+            output: "forward_command".into(),
+            cycle_time: 0.012,
+            joint_state_timeout: 0.1,
+        }
+    }
 }
 
 /// Where a node's parameter files are: the shared ones, the node's own, then the user's.
@@ -241,6 +261,27 @@ impl NodeConfig for JointFeedforwardConfig {
     fn validate(&self, share: &Path) -> Result<(), String> {
         let cell =
             crate::cell::CellConfig::from_params(&self.cell, share).map_err(|e| e.to_string())?;
+        if !matches!(self.output.as_str(), "forward_command" | "joint_trajectory") {
+            return Err(format!(
+                "output = '{}' must be forward_command or joint_trajectory",
+                self.output
+            ));
+        }
+        if !(self.cycle_time.is_finite() && (0.0001..=0.1).contains(&self.cycle_time)) {
+            return Err(format!(
+                "cycle_time = {} s must be in [0.0001, 0.1]",
+                self.cycle_time
+            ));
+        }
+        if !(self.joint_state_timeout.is_finite()
+            && self.joint_state_timeout >= self.cycle_time
+            && self.joint_state_timeout <= 10.0)
+        {
+            return Err(format!(
+                "joint_state_timeout = {} s must be in [cycle_time, 10]",
+                self.joint_state_timeout
+            ));
+        }
         self.gains
             .validate(&cell.model.joint_names())
             .map_err(|e| e.to_string())

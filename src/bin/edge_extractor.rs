@@ -1,0 +1,216 @@
+//! `edge_extractor`: finds the edge in each image of `/camera/image_raw` with the calibration of
+//! `/camera/camera_info`, puts its points on the work plane with the camera pose at the
+//! exposure (from `/joint_states`, interpolated) and publishes `/edge_servo/edge`. Images it
+//! cannot use (bad encoding or size, no calibration, no pose, no edge) give an observation with
+//! `valid = false` and the reason, and are counted.
+
+use std::collections::VecDeque;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use edge_servo::camera::{camera_pose_at, CameraModel};
+use edge_servo::cell::CellConfig;
+use edge_servo::config::EdgeExtractorConfig;
+use edge_servo::edge::EdgeExtractor;
+use edge_servo::joint_history::{JointHistoryError, JointStateHistory};
+use edge_servo::ros::convert::{image_view, intrinsics, pose, seconds, JointOrder};
+use edge_servo::ros::msg::{
+    CameraInfo, DiagnosticStatus, EdgeObservation, Header, Image, JointState, Point,
+};
+use edge_servo::ros::node::{reliable_qos, sensor_qos, RosNode};
+use edge_servo::ros::timing::Window;
+use futures::{select, StreamExt};
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("edge_extractor: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Counters for `/diagnostics`.
+#[derive(Default)]
+struct Counters {
+    images: u64,
+    valid: u64,
+    invalid: u64,
+    bad_camera_info: u64,
+    bad_joint_states: u64,
+    last_reason: String,
+}
+
+fn run() -> Result<()> {
+    let mut node = RosNode::<EdgeExtractorConfig>::init("edge_extractor")?;
+    let mut config = node.config();
+    let cell = CellConfig::from_params(&config.cell, node.share())?;
+    let order = JointOrder::new(cell.model.joint_names());
+    let camera_frame = cell.model.frame(&config.cell.camera_frame)?;
+    let images = node.subscription::<Image>("/camera/image_raw", &sensor_qos())?;
+    let infos = node.subscription::<CameraInfo>("/camera/camera_info", &sensor_qos())?;
+    let joints = node.subscription::<JointState>("/joint_states", &reliable_qos(10))?;
+    let edges = node.publisher::<EdgeObservation>("/edge_servo/edge", &reliable_qos(10))?;
+
+    let mut extractor = EdgeExtractor::new(config.edge.clone())?;
+    let mut camera: Option<(CameraInfo, CameraModel)> = None;
+    let history_len = ((config.joint_history / 0.004).ceil() as usize).max(16);
+    let mut history = JointStateHistory::new(history_len, 0.0)?;
+    // Images waiting for the joint state after their exposure (at most a few fields).
+    let mut waiting: VecDeque<(Image, Instant)> = VecDeque::new();
+    let mut n = Counters::default();
+    let mut latency = Window::new(1000);
+    let mut next_diag = Instant::now();
+
+    futures::executor::block_on(async {
+        let mut image_stream = Box::pin(images.async_stream());
+        let mut info_stream = Box::pin(infos.async_stream());
+        let mut joint_stream = Box::pin(joints.async_stream());
+        let mut tick = StreamExt::fuse(async_io::Timer::interval(Duration::from_millis(100)));
+        while node.running() {
+            select! {
+                r = image_stream.next() => {
+                    if let Some(Ok((img, _))) = r {
+                        n.images += 1;
+                        waiting.push_back((img, Instant::now()));
+                        while waiting.len() > 4 {
+                            waiting.pop_front();
+                            n.invalid += 1;
+                            n.last_reason = "no joint state after the exposure".into();
+                        }
+                    }
+                }
+                r = info_stream.next() => {
+                    if let Some(Ok((info, _))) = r {
+                        if camera.as_ref().is_none_or(|(old, _)| old.k != info.k || old.d != info.d
+                            || old.width != info.width || old.height != info.height)
+                        {
+                            match intrinsics(&info).map_err(|e| e.to_string()).and_then(|c| {
+                                CameraModel::new(c).map_err(|e| e.to_string())
+                            }) {
+                                Ok(model) => camera = Some((info, model)),
+                                Err(e) => {
+                                    n.bad_camera_info += 1;
+                                    n.last_reason = format!("camera_info refused: {e}");
+                                }
+                            }
+                        }
+                    }
+                }
+                r = joint_stream.next() => {
+                    if let Some(Ok((msg, _))) = r {
+                        match order.joint_state(&msg) {
+                            Ok((q, _)) => {
+                                let t = seconds(&msg.header.stamp);
+                                if history.newest().is_none_or(|newest| t > newest) {
+                                    let _ = history.push(t, q.into());
+                                }
+                            }
+                            Err(e) => {
+                                n.bad_joint_states += 1;
+                                n.last_reason = format!("dropped a joint state: {e}");
+                            }
+                        }
+                    }
+                }
+                _ = tick.next() => {
+                    node.poll_clock();
+                    if let Some(c) = node.poll_config() {
+                        match EdgeExtractor::new(c.edge.clone()) {
+                            Ok(e) => {
+                                extractor = e;
+                                config = c;
+                            }
+                            Err(e) => node.warn(&format!("edge parameters not applied: {e}")),
+                        }
+                    }
+                }
+            }
+            // Extract every waiting image whose pose is known now.
+            while let Some((img, arrived)) = waiting.front() {
+                let exposure = seconds(&img.header.stamp);
+                let pose_result = camera_pose_at(&cell.model, camera_frame, &history, exposure);
+                if let Err(JointHistoryError::InFuture { .. } | JointHistoryError::Empty) =
+                    pose_result
+                {
+                    if arrived.elapsed() < Duration::from_millis(100) {
+                        break; // the joint state after the exposure is still on its way
+                    }
+                }
+                let (img, arrived) = waiting.pop_front().expect("front exists");
+                let mut obs = EdgeObservation {
+                    header: Header {
+                        stamp: img.header.stamp,
+                        frame_id: img.header.frame_id.clone(),
+                    },
+                    ..Default::default()
+                };
+                let outcome = match (&camera, pose_result) {
+                    (None, _) => Err("no camera_info received yet".to_string()),
+                    (_, Err(e)) => Err(format!("no camera pose at the exposure: {e}")),
+                    (Some((_, model)), Ok(camera_pose)) => {
+                        obs.camera_pose = pose(&camera_pose);
+                        extractor
+                            .extract(&image_view(&img), model, &camera_pose, config.plane_z)
+                            .map_err(|e| e.to_string())
+                            .map(|points| {
+                                obs.points = points
+                                    .iter()
+                                    .map(|p| Point {
+                                        x: p.point.x,
+                                        y: p.point.y,
+                                        z: p.point.z,
+                                    })
+                                    .collect();
+                                obs.pixel_u = points.iter().map(|p| p.u as f32).collect();
+                                obs.pixel_v = points.iter().map(|p| p.v as f32).collect();
+                            })
+                    }
+                };
+                match outcome {
+                    Ok(()) => {
+                        obs.valid = true;
+                        n.valid += 1;
+                    }
+                    Err(reason) => {
+                        n.invalid += 1;
+                        n.last_reason.clone_from(&reason);
+                        obs.reason = reason;
+                    }
+                }
+                let _ = edges.publish(obs);
+                latency.push(arrived.elapsed().as_secs_f64());
+            }
+            if Instant::now() >= next_diag {
+                next_diag = Instant::now() + Duration::from_secs(1);
+                let (level, message) = if camera.is_none() {
+                    (
+                        DiagnosticStatus::WARN,
+                        "waiting for camera_info".to_string(),
+                    )
+                } else if n.last_reason.is_empty() {
+                    (DiagnosticStatus::OK, "extracting".to_string())
+                } else {
+                    (DiagnosticStatus::WARN, std::mem::take(&mut n.last_reason))
+                };
+                node.diagnostics(
+                    level,
+                    &message,
+                    &[
+                        ("images", n.images.to_string()),
+                        ("observations_valid", n.valid.to_string()),
+                        ("observations_invalid", n.invalid.to_string()),
+                        ("camera_info_refused", n.bad_camera_info.to_string()),
+                        ("joint_states_dropped", n.bad_joint_states.to_string()),
+                        ("arrival_to_publish_p50_p99_max_us", latency.summary_us()),
+                    ],
+                );
+            }
+        }
+    });
+    drop((images, infos, joints, edges));
+    node.shutdown();
+    Ok(())
+}
