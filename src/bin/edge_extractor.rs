@@ -18,8 +18,9 @@ use edge_servo::ros::convert::{image_view, intrinsics, pose, seconds, JointOrder
 use edge_servo::ros::msg::{
     CameraInfo, DiagnosticStatus, EdgeObservation, Header, Image, JointState, Point,
 };
-use edge_servo::ros::node::{reliable_qos, sensor_qos, RosNode};
+use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
+use edge_servo::ros::topics;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
@@ -49,10 +50,12 @@ fn run() -> Result<()> {
     let cell = CellConfig::from_params(&config.cell, node.share())?;
     let order = JointOrder::new(cell.model.joint_names());
     let camera_frame = cell.model.frame(&config.cell.camera_frame)?;
-    let images = node.subscription::<Image>("/camera/image_raw", &sensor_qos())?;
-    let infos = node.subscription::<CameraInfo>("/camera/camera_info", &sensor_qos())?;
-    let joints = node.subscription::<JointState>("/joint_states", &reliable_qos(10))?;
-    let edges = node.publisher::<EdgeObservation>("/edge_servo/edge", &reliable_qos(10))?;
+    let images = node.subscription::<Image>(topics::IMAGE, &topics::qos(topics::IMAGE))?;
+    let infos =
+        node.subscription::<CameraInfo>(topics::CAMERA_INFO, &topics::qos(topics::CAMERA_INFO))?;
+    let joints =
+        node.subscription::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
+    let edges = node.publisher::<EdgeObservation>(topics::EDGE, &topics::qos(topics::EDGE))?;
 
     let mut extractor = EdgeExtractor::new(config.edge.clone())?;
     let mut camera: Option<(CameraInfo, CameraModel)> = None;

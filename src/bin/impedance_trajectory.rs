@@ -18,8 +18,9 @@ use edge_servo::ros::convert::{path, seconds, JointOrder};
 use edge_servo::ros::msg::{
     DiagnosticStatus, EdgeObservation, Header, JointState, JointTrajectory, Path,
 };
-use edge_servo::ros::node::{reliable_qos, RosNode};
+use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
+use edge_servo::ros::topics;
 use edge_servo::trajectory::{CycleOutput, Mode, TrajectoryGenerator};
 use futures::{select, StreamExt};
 use nalgebra::Point3;
@@ -53,12 +54,17 @@ fn run() -> Result<()> {
     let cell = CellConfig::from_params(&config.cell, node.share())?;
     let order = JointOrder::new(cell.model.joint_names());
     let base = config.cell.base_frame.clone();
-    let edges = node.subscription::<EdgeObservation>("/edge_servo/edge", &reliable_qos(10))?;
-    let joints = node.subscription::<JointState>("/joint_states", &reliable_qos(10))?;
-    let trajectories =
-        node.publisher::<JointTrajectory>("/edge_servo/desired_trajectory", &reliable_qos(10))?;
-    let sensed_paths = node.publisher::<Path>("/edge_servo/sensed_path", &reliable_qos(5))?;
-    let desired_paths = node.publisher::<Path>("/edge_servo/desired_path", &reliable_qos(5))?;
+    let edges = node.subscription::<EdgeObservation>(topics::EDGE, &topics::qos(topics::EDGE))?;
+    let joints =
+        node.subscription::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
+    let trajectories = node.publisher::<JointTrajectory>(
+        topics::DESIRED_TRAJECTORY,
+        &topics::qos(topics::DESIRED_TRAJECTORY),
+    )?;
+    let sensed_paths =
+        node.publisher::<Path>(topics::SENSED_PATH, &topics::qos(topics::SENSED_PATH))?;
+    let desired_paths =
+        node.publisher::<Path>(topics::DESIRED_PATH, &topics::qos(topics::DESIRED_PATH))?;
 
     let mut generator = TrajectoryGenerator::new(&config.trajectory, &cell)?;
     // The generator as it was before this cycle's update, to replan the cycle.

@@ -19,6 +19,7 @@ use edge_servo::ros::msg::{
 };
 use edge_servo::ros::node::{reliable_qos, RosNode};
 use edge_servo::ros::timing::PeriodStats;
+use edge_servo::ros::topics;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
@@ -38,14 +39,15 @@ fn run() -> Result<()> {
     let names = cell.model.joint_names();
     let order = JointOrder::new(names.clone());
     let mut feedforward = JointFeedforward::new(&config.gains, &names)?;
-    let trajectories =
-        node.subscription::<JointTrajectory>("/edge_servo/desired_trajectory", &reliable_qos(10))?;
-    let joints = node.subscription::<JointState>("/joint_states", &reliable_qos(10))?;
-    let trajectory_output = config.output == "joint_trajectory";
-    let commands = node.publisher::<Float64MultiArray>(
-        "/forward_position_controller/commands",
-        &reliable_qos(10),
+    let trajectories = node.subscription::<JointTrajectory>(
+        topics::DESIRED_TRAJECTORY,
+        &topics::qos(topics::DESIRED_TRAJECTORY),
     )?;
+    let joints =
+        node.subscription::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
+    let trajectory_output = config.output == "joint_trajectory";
+    let commands =
+        node.publisher::<Float64MultiArray>(topics::COMMANDS, &topics::qos(topics::COMMANDS))?;
     let trajectory_commands = node.publisher::<JointTrajectory>(
         "/joint_trajectory_controller/joint_trajectory",
         &reliable_qos(10),

@@ -16,7 +16,8 @@ use edge_servo::layout::Layout;
 use edge_servo::render::Renderer;
 use edge_servo::ros::convert::{camera_info, seconds, time, JointOrder};
 use edge_servo::ros::msg::{CameraInfo, DiagnosticStatus, Header, Image, JointState};
-use edge_servo::ros::node::{reliable_qos, sensor_qos, RosNode};
+use edge_servo::ros::node::RosNode;
+use edge_servo::ros::topics;
 
 fn main() -> ExitCode {
     match run() {
@@ -39,9 +40,11 @@ fn run() -> Result<()> {
     let layout_file = resolve(&share, &config.layout);
     let layout = Layout::load(&layout_file).with_context(|| "sim_camera layout")?;
     let mut renderer = Renderer::new(camera.clone(), config.render.clone())?;
-    let images = node.publisher::<Image>("/camera/image_raw", &sensor_qos())?;
-    let infos = node.publisher::<CameraInfo>("/camera/camera_info", &sensor_qos())?;
-    let joints = node.subscription::<JointState>("/joint_states", &reliable_qos(10))?;
+    let images = node.publisher::<Image>(topics::IMAGE, &topics::qos(topics::IMAGE))?;
+    let infos =
+        node.publisher::<CameraInfo>(topics::CAMERA_INFO, &topics::qos(topics::CAMERA_INFO))?;
+    let joints =
+        node.subscription::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
     node.info(&format!(
         "rendering {} at {} x {} every {:.0} ms",
         layout_file.display(),

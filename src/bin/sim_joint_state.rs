@@ -14,8 +14,9 @@ use edge_servo::config::SimJointStateConfig;
 use edge_servo::robot::SimulatedRobot;
 use edge_servo::ros::convert::{time, JointOrder};
 use edge_servo::ros::msg::{DiagnosticStatus, Float64MultiArray, JointState};
-use edge_servo::ros::node::{reliable_qos, RosNode};
+use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::{sleep_until, PeriodStats};
+use edge_servo::ros::topics;
 
 fn main() -> ExitCode {
     match run() {
@@ -33,11 +34,10 @@ fn run() -> Result<()> {
     let cell = CellConfig::from_params(&config.cell, node.share())?;
     let order = JointOrder::new(cell.model.joint_names());
     let mut robot = SimulatedRobot::new(&config.robot, cell.limits.clone(), cell.start)?;
-    let states = node.publisher::<JointState>("/joint_states", &reliable_qos(10))?;
-    let commands = node.subscription::<Float64MultiArray>(
-        "/forward_position_controller/commands",
-        &reliable_qos(10),
-    )?;
+    let states =
+        node.publisher::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
+    let commands =
+        node.subscription::<Float64MultiArray>(topics::COMMANDS, &topics::qos(topics::COMMANDS))?;
     let period = config.robot.cycle_time;
     node.info(&format!(
         "simulated {} at {:.1} ms cycles, starting at the reference's start {:?}",

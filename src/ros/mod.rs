@@ -12,6 +12,7 @@ pub mod msg;
 pub mod msgdef;
 pub mod parameters;
 pub mod timing;
+pub mod topics;
 
 pub use cdr::CdrError;
 pub use interfaces::{msg_text, RosMessage};

@@ -34,10 +34,15 @@ use crate::ros::RosMessage;
 
 /// Sensor data: best effort, keep the last few (REP 2003).
 pub fn sensor_qos() -> QosProfile {
+    sensor_qos_depth(5)
+}
+
+/// Sensor data, keeping the last `depth`.
+pub fn sensor_qos_depth(depth: usize) -> QosProfile {
     QosProfile::default()
         .reliability_best_effort()
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 5 })
+        .history(History::KeepLast { depth })
 }
 
 /// State, trajectories and commands: reliable, but a publisher never blocks the control loop
