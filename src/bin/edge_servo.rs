@@ -11,6 +11,7 @@ use edge_servo::layout::Layout;
 use edge_servo::params::{self, ParamFile};
 use edge_servo::plot;
 use edge_servo::robot::SimRobotParams;
+use edge_servo::ros::sim_bag::{SimBag, SimBagSetup};
 use edge_servo::sim::{self, SimObserver, SimulationSetup};
 use edge_servo::sweep;
 use edge_servo::training::{self, TrackingErrors, TrainingParams};
@@ -148,6 +149,9 @@ struct SimulateArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Do not write the bag (DIR/bag).
+    #[arg(long)]
+    no_bag: bool,
 }
 
 #[derive(Args)]
@@ -408,9 +412,31 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         );
         bar
     });
-    let mut observer = Progress(bar);
+    let mut progress = Progress(bar);
     let started = std::time::Instant::now();
-    let mut result = sim::run(&setup, &share, &mut observer)?;
+    let bag_dir = args.out.join("bag");
+    let mut result = if args.no_bag {
+        sim::run(&setup, &share, &mut progress)?
+    } else {
+        if bag_dir.exists() {
+            std::fs::remove_dir_all(&bag_dir)
+                .with_context(|| format!("removing the old bag {}", bag_dir.display()))?;
+        }
+        let cell = CellConfig::from_params(&setup.trajectory.cell, &share)?;
+        let bag_setup = SimBagSetup {
+            joint_names: cell.model.joint_names(),
+            camera: setup.camera.camera.clone(),
+            camera_frame: cell.params.camera_frame.clone(),
+            base_frame: cell.params.base_frame.clone(),
+            orientation: cell.reference.orientation(),
+            cycle_time: setup.trajectory.trajectory.filter.cycle_time,
+        };
+        let mut bag = SimBag::create(&bag_dir, bag_setup, &mut progress)?;
+        let result = sim::run(&setup, &share, &mut bag)?;
+        bag.finish()
+            .with_context(|| format!("closing the bag {}", bag_dir.display()))?;
+        result
+    };
     result.metrics.wall_s = started.elapsed().as_secs_f64();
     let metrics_file = args.out.join("metrics.json");
     std::fs::write(
@@ -487,6 +513,12 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if !args.no_bag {
+        println!(
+            "  bag of every topic: {} (edge_servo info {0})",
+            bag_dir.display()
+        );
+    }
     Ok(())
 }
 

@@ -12,11 +12,8 @@ use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::JointFeedforwardConfig;
 use edge_servo::feedforward::JointFeedforward;
-use edge_servo::ros::convert::JointOrder;
-use edge_servo::ros::msg::{
-    DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory, MultiArrayDimension,
-    MultiArrayLayout,
-};
+use edge_servo::ros::convert::{command_message, JointOrder};
+use edge_servo::ros::msg::{DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory};
 use edge_servo::ros::node::{reliable_qos, RosNode};
 use edge_servo::ros::timing::PeriodStats;
 use edge_servo::ros::topics;
@@ -54,14 +51,6 @@ fn run() -> Result<()> {
     )?;
     let cycle = config.cycle_time;
     let timeout = Duration::from_secs_f64(config.joint_state_timeout);
-    let layout = MultiArrayLayout {
-        dim: vec![MultiArrayDimension {
-            label: "joints".into(),
-            size: names.len() as u32,
-            stride: names.len() as u32,
-        }],
-        data_offset: 0,
-    };
 
     let mut last_joint_state: Option<Instant> = None;
     let (mut sent, mut received, mut rejected, mut held, mut bad_states) =
@@ -112,10 +101,7 @@ fn run() -> Result<()> {
                         let _ = trajectory_commands.publish(order.to_trajectory(msg.header.stamp, &compensated, dt));
                     } else {
                         let q = feedforward.command(&points[0], &points[1..]);
-                        let _ = commands.publish(Float64MultiArray {
-                            layout: layout.clone(),
-                            data: q.iter().copied().collect(),
-                        });
+                        let _ = commands.publish(command_message(&q));
                     }
                     sent += 1;
                     // A replan re-sends the command of the same cycle: count periods once.

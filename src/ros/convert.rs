@@ -9,8 +9,9 @@ use crate::camera::CameraIntrinsics;
 use crate::image::ImageView;
 use crate::kinematics::{JointVector, N_JOINTS};
 use crate::ros::msg::{
-    CameraInfo, Duration, Header, Image, JointState, JointTrajectory, JointTrajectoryPoint, Path,
-    Point, Pose, PoseStamped, Quaternion,
+    CameraInfo, Duration, Float64MultiArray, Header, Image, JointState, JointTrajectory,
+    JointTrajectoryPoint, MultiArrayDimension, MultiArrayLayout, Path, Point, Pose, PoseStamped,
+    Quaternion,
 };
 
 /// A message that cannot be used.
@@ -214,6 +215,23 @@ impl JointOrder {
             return Err(ConvertError::CommandNotFinite { index, value });
         }
         Ok(JointVector::from_row_slice(data))
+    }
+}
+
+/// A joint position command for a ros2_control forward_command_controller: the joint angles in
+/// URDF order [rad], one dimension labelled `joints`.
+pub fn command_message(q: &JointVector) -> Float64MultiArray {
+    let n = q.len() as u32;
+    Float64MultiArray {
+        layout: MultiArrayLayout {
+            dim: vec![MultiArrayDimension {
+                label: "joints".into(),
+                size: n,
+                stride: n,
+            }],
+            data_offset: 0,
+        },
+        data: q.iter().copied().collect(),
     }
 }
 

@@ -11,6 +11,7 @@ pub mod interfaces;
 pub mod msg;
 pub mod msgdef;
 pub mod parameters;
+pub mod sim_bag;
 pub mod timing;
 pub mod topics;
 
