@@ -139,6 +139,102 @@ pub fn node_param_files(share: &Path, node: &str, extra: &[PathBuf]) -> Vec<Path
     files
 }
 
+/// Loads a node's parameters from its files in `share`, then `extra` files, then the parsed
+/// `more` files (for example [`wildcard_file`] of command-line overrides).
+pub fn load_with<T>(
+    share: &Path,
+    node: &str,
+    extra: &[PathBuf],
+    more: &[ParamFile],
+) -> Result<T, ParamsError>
+where
+    T: serde::de::DeserializeOwned + Serialize + Default,
+{
+    let mut files = node_param_files(share, node, extra)
+        .iter()
+        .map(ParamFile::load)
+        .collect::<Result<Vec<_>, _>>()?;
+    files.extend(more.iter().cloned());
+    params::node_params(&files, &format!("/{node}"), &[])
+}
+
+/// Overrides `name:=value` as a parameter file for every node (`/**`): each node takes the
+/// names it has. The text of the file and the parsed file.
+pub fn wildcard_file(
+    overrides: &[(String, serde_yaml_ng::Value)],
+) -> Result<(String, ParamFile), ParamsError> {
+    let mut values = serde_yaml_ng::Mapping::new();
+    for (name, value) in overrides {
+        let mut node = &mut values;
+        let mut keys = name.split('.').peekable();
+        while let Some(key) = keys.next() {
+            let k = serde_yaml_ng::Value::String(key.into());
+            if keys.peek().is_none() {
+                node.insert(k, value.clone());
+                break;
+            }
+            let entry = node
+                .entry(k)
+                .or_insert_with(|| serde_yaml_ng::Value::Mapping(Default::default()));
+            if !entry.is_mapping() {
+                *entry = serde_yaml_ng::Value::Mapping(Default::default());
+            }
+            node = entry.as_mapping_mut().expect("made a mapping");
+        }
+    }
+    let mut section = serde_yaml_ng::Mapping::new();
+    section.insert(
+        "ros__parameters".into(),
+        serde_yaml_ng::Value::Mapping(values),
+    );
+    let mut root = serde_yaml_ng::Mapping::new();
+    root.insert("/**".into(), serde_yaml_ng::Value::Mapping(section));
+    let text = serde_yaml_ng::to_string(&root).map_err(|e| ParamsError::Override {
+        text: "-p".into(),
+        reason: e.to_string(),
+    })?;
+    let file = ParamFile::parse(&text, "<command-line -p>")?;
+    Ok((text, file))
+}
+
+/// The node that has parameter `name`, if any of the five does.
+pub fn node_with_parameter(name: &str) -> Option<&'static str> {
+    let trees: [(&str, serde_yaml_ng::Value); 5] = [
+        (
+            "sim_joint_state",
+            serde_yaml_ng::to_value(SimJointStateConfig::default()).ok()?,
+        ),
+        (
+            "sim_camera",
+            serde_yaml_ng::to_value(SimCameraConfig::default()).ok()?,
+        ),
+        (
+            "edge_extractor",
+            serde_yaml_ng::to_value(EdgeExtractorConfig::default()).ok()?,
+        ),
+        (
+            "impedance_trajectory",
+            serde_yaml_ng::to_value(ImpedanceTrajectoryConfig::default()).ok()?,
+        ),
+        (
+            "joint_feedforward",
+            serde_yaml_ng::to_value(JointFeedforwardConfig::default()).ok()?,
+        ),
+    ];
+    trees.into_iter().find_map(|(node, tree)| {
+        // Maps keyed by joint name hold any key below them.
+        let mut cur = &tree;
+        for key in name.split('.') {
+            match cur.as_mapping() {
+                Some(m) if m.is_empty() => return Some(node),
+                Some(m) => cur = m.get(serde_yaml_ng::Value::String(key.into()))?,
+                None => return None,
+            }
+        }
+        Some(node)
+    })
+}
+
 /// Loads a node's parameters from its files in `share` plus `extra` files and overrides.
 pub fn load<T>(
     share: &Path,

@@ -36,6 +36,11 @@ enum Command {
     /// figures 7 and 8): a table (markdown and CSV) and a plot of edge distance against
     /// acceleration.
     Sweep(SweepArgs),
+    /// The cell as separate ROS 2 processes on DDS (robot, camera and the three nodes) for the
+    /// reference motion's passes: records a bag of every topic, prints the same metrics as
+    /// `simulate` (and `simulate`'s for comparison) and stops every process cleanly, also on
+    /// Ctrl-C.
+    Launch(LaunchArgs),
     /// Find the D and M (modified method) with the smallest mean distance to the edge that
     /// never hit the acceleration limit, and print the Pareto front of distance and acceleration.
     Tune(TuneArgs),
@@ -168,6 +173,15 @@ struct SweepArgs {
 }
 
 #[derive(Args)]
+struct LaunchArgs {
+    #[command(flatten)]
+    sim: SimulateArgs,
+    /// Do not run `simulate` for comparison.
+    #[arg(long)]
+    no_compare: bool,
+}
+
+#[derive(Args)]
 struct TuneArgs {
     #[command(flatten)]
     sim: SimulateArgs,
@@ -183,7 +197,162 @@ fn main() -> Result<()> {
         Command::Simulate(args) => simulate(args),
         Command::Sweep(args) => sweep_cmd(args),
         Command::Tune(args) => tune(args),
+        Command::Launch(args) => launch(args),
     }
+}
+
+/// The summary of a run's metrics, as `simulate` and `launch` print it.
+fn print_metrics(m: &edge_servo::metrics::Metrics) {
+    println!(
+        "  mean distance to the edge: desired {:.2} mm, actual {:.2} mm (max {:.2} mm)",
+        m.mean_edge_distance_desired_m * 1e3,
+        m.mean_edge_distance_actual_m * 1e3,
+        m.max_edge_distance_actual_m * 1e3
+    );
+    println!(
+        "  tracking error (actual - desired): mean {:.3} mm, max {:.3} mm",
+        m.mean_tracking_error_m * 1e3,
+        m.max_tracking_error_m * 1e3
+    );
+    println!(
+        "  peak desired acceleration {:.2} m/s^2 (x {:.2}), acceleration-limit hits {}, lag {:.3} s",
+        m.peak_cartesian_accel_desired_mps2,
+        m.peak_cartesian_accel_desired_x_mps2,
+        m.accel_limit_hits,
+        m.lag_s
+    );
+    println!(
+        "  peak joint command acceleration [rad/s^2]: {}",
+        m.peak_joint_accel_command_radps2
+            .map(|a| format!("{a:.1}"))
+            .join(", ")
+    );
+}
+
+fn launch(args: LaunchArgs) -> Result<()> {
+    // Before any thread starts: the signals go to one thread, never to DDS's.
+    let running = edge_servo::ros::node::stop_on_signals()?;
+    let mut sim_args = args.sim.clone();
+    if sim_args.out == std::path::Path::new("out/simulate") {
+        sim_args.out = PathBuf::from("out/launch");
+    }
+    let setup = simulation_setup(&sim_args)?;
+    let share = sim_args.params.share();
+    let out = &sim_args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // What differs from the package's files, for every node.
+    let (mut overrides_text, _) = override_file(&sim_args.params)?;
+    let f = &setup.trajectory.trajectory.filter;
+    overrides_text = format!(
+        "{overrides_text}\n# edge_servo launch: layout, method, D and M of this run\n\
+         sim_camera:\n  ros__parameters:\n    layout: {}\n\
+         impedance_trajectory:\n  ros__parameters:\n    method: {}\n    D: {:?}\n    M: {:?}\n",
+        setup.camera.layout, f.method, f.d, f.m
+    );
+    let override_path = out.join("launch_parameters.yaml");
+    std::fs::write(&override_path, &overrides_text)?;
+    let mut param_files = sim_args.params.params.clone();
+    param_files.push(override_path.clone());
+    let cell = CellConfig::from_params(&setup.trajectory.cell, &share)?;
+    let t = &setup.trajectory.trajectory;
+    let run_time = t.start_delay + setup.passes as f64 * cell.reference.pass_duration() + 0.3;
+    let opts = edge_servo::ros::launch::LaunchOptions {
+        bin_dir: std::env::current_exe()?
+            .parent()
+            .context("the directory of edge_servo")?
+            .to_path_buf(),
+        out: out.clone(),
+        param_files,
+        overrides: Default::default(),
+        run_time,
+        startup_timeout: 20.0,
+    };
+    let domain = std::env::var("ROS_DOMAIN_ID").unwrap_or_else(|_| "0".into());
+    println!(
+        "launching the cell on ROS_DOMAIN_ID {domain}: {} ({} passes, {:.1} s); logs in {}",
+        edge_servo::ros::launch::NODES.join(", "),
+        setup.passes,
+        run_time,
+        out.join("logs").display()
+    );
+    let bar = (!sim_args.quiet && !sim_args.json).then(|| {
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("running [{bar:40}] {percent:>3}% {elapsed}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        bar
+    });
+    let started = std::time::Instant::now();
+    let run = edge_servo::ros::launch::run(&opts, &running, &mut |f| {
+        if let Some(b) = &bar {
+            b.set_position((f * 1000.0) as u64);
+        }
+    })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let mut metrics = edge_servo::ros::launch::metrics_from_bag(
+        &run.bag,
+        &cell,
+        &setup.layout,
+        &setup.trajectory.trajectory,
+        setup.passes,
+    )?;
+    metrics.wall_s = wall;
+    let metrics_file = out.join("metrics.json");
+    std::fs::write(
+        &metrics_file,
+        serde_json::to_string_pretty(&metrics)? + "\n",
+    )?;
+    if sim_args.json {
+        println!("{}", serde_json::to_string_pretty(&metrics)?);
+    } else {
+        println!(
+            "{} D = {} s, M = {} s^2, {}: {} passes over DDS in real time ({:.1} s){}",
+            metrics.method,
+            metrics.d,
+            metrics.m,
+            metrics.layout,
+            setup.passes,
+            wall,
+            if run.interrupted { ", interrupted" } else { "" }
+        );
+        print_metrics(&metrics);
+        let exits: Vec<String> = run
+            .exits
+            .iter()
+            .map(|(n, c)| {
+                format!(
+                    "{n} {}",
+                    c.map_or("killed".to_string(), |c| format!("exit {c}"))
+                )
+            })
+            .collect();
+        println!("  nodes stopped: {}", exits.join(", "));
+        println!(
+            "  {} messages in {} (edge_servo info {}), metrics in {}",
+            run.messages,
+            run.bag.display(),
+            run.bag.display(),
+            metrics_file.display()
+        );
+    }
+    if !args.no_compare {
+        let sim = sim::run(&setup, &share, &mut sim::NoObserver)?;
+        let (a, b) = (
+            metrics.mean_edge_distance_actual_m,
+            sim.metrics.mean_edge_distance_actual_m,
+        );
+        println!(
+            "  simulate, same layout and parameters: mean distance actual {:.2} mm; launch / simulate = {:.2}",
+            b * 1e3,
+            a / b
+        );
+    }
+    Ok(())
 }
 
 fn jobs(requested: Option<usize>) -> usize {
@@ -342,13 +511,26 @@ fn tune(args: TuneArgs) -> Result<()> {
     Ok(())
 }
 
+/// The command line's `-p` overrides as a parameter file for every node, refusing names no node
+/// has.
+fn override_file(params: &ParamArgs) -> Result<(String, ParamFile)> {
+    let overrides = params.overrides()?;
+    for (name, _) in &overrides {
+        if config::node_with_parameter(name).is_none() {
+            anyhow::bail!("-p {name}: no node of the cell has a parameter '{name}'");
+        }
+    }
+    Ok(config::wildcard_file(&overrides)?)
+}
+
 /// Loads the five nodes' parameters and the layout the way the nodes do.
 fn simulation_setup(args: &SimulateArgs) -> Result<SimulationSetup> {
     let share = args.params.share();
     let extra = &args.params.params;
-    let overrides = args.params.overrides()?;
+    let (_, overrides) = override_file(&args.params)?;
+    let more = std::slice::from_ref(&overrides);
     let mut trajectory: ImpedanceTrajectoryConfig =
-        config::load(&share, "impedance_trajectory", extra, &overrides)
+        config::load_with(&share, "impedance_trajectory", extra, more)
             .context("impedance_trajectory parameters")?;
     if let Some(m) = &args.method {
         trajectory.trajectory.filter.method = m.parse()?;
@@ -360,19 +542,21 @@ fn simulation_setup(args: &SimulateArgs) -> Result<SimulationSetup> {
         trajectory.trajectory.filter.m[0] = m;
     }
     trajectory.trajectory.validate()?;
-    let camera: SimCameraConfig =
-        config::load(&share, "sim_camera", extra, &overrides).context("sim_camera parameters")?;
-    let layout_file = match &args.layout {
-        Some(f) => f.clone(),
-        None => config::resolve(&share, &camera.layout),
-    };
-    let layout = Layout::load(&layout_file)?;
+    let mut camera: SimCameraConfig =
+        config::load_with(&share, "sim_camera", extra, more).context("sim_camera parameters")?;
+    if let Some(f) = &args.layout {
+        camera.layout = std::fs::canonicalize(f)
+            .with_context(|| format!("layout {}", f.display()))?
+            .display()
+            .to_string();
+    }
+    let layout = Layout::load(config::resolve(&share, &camera.layout))?;
     Ok(SimulationSetup {
-        robot: config::load(&share, "sim_joint_state", extra, &overrides)
+        robot: config::load_with(&share, "sim_joint_state", extra, more)
             .context("sim_joint_state parameters")?,
-        extractor: config::load(&share, "edge_extractor", extra, &overrides)
+        extractor: config::load_with(&share, "edge_extractor", extra, more)
             .context("edge_extractor parameters")?,
-        feedforward: config::load(&share, "joint_feedforward", extra, &overrides)
+        feedforward: config::load_with(&share, "joint_feedforward", extra, more)
             .context("joint_feedforward parameters")?,
         camera,
         trajectory,

@@ -107,6 +107,26 @@ fn block_term_signals() -> libc::sigset_t {
     }
 }
 
+/// Blocks SIGINT and SIGTERM in this thread (and the threads it starts later, DDS's among them)
+/// and takes them on a thread of their own, which clears the returned flag. Call it before any
+/// other thread starts: RustDDS's threads must never see the signals (its poll loop dies on
+/// EINTR).
+pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let sigset = block_term_signals();
+    let running = Arc::new(AtomicBool::new(true));
+    let flag = running.clone();
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || loop {
+            let mut sig = 0;
+            // SAFETY: sigwait on the set blocked above.
+            unsafe { libc::sigwait(&sigset, &mut sig) };
+            flag.store(false, Ordering::SeqCst);
+        })
+        .context("starting the signal thread")?;
+    Ok(running)
+}
+
 /// Whether DDS should stay on the loopback interface: `ROS_LOCALHOST_ONLY=1` (Humble) or
 /// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (Jazzy).
 pub fn localhost_only() -> bool {
@@ -158,20 +178,7 @@ impl<C: NodeConfig> RosNode<C> {
 
     /// As [`Self::init`], with the arguments given.
     pub fn init_from(default_name: &str, argv: &[String]) -> Result<Self> {
-        let sigset = block_term_signals();
-        let running = Arc::new(AtomicBool::new(true));
-        {
-            let running = running.clone();
-            std::thread::Builder::new()
-                .name("signals".into())
-                .spawn(move || loop {
-                    let mut sig = 0;
-                    // SAFETY: sigwait on the set blocked above.
-                    unsafe { libc::sigwait(&sigset, &mut sig) };
-                    running.store(false, Ordering::SeqCst);
-                })
-                .context("starting the signal thread")?;
-        }
+        let running = stop_on_signals()?;
         let args = args::parse(argv)?;
         let share = cell::find_share_dir();
         let fqn = args.node_fqn(default_name);

@@ -1,0 +1,326 @@
+//! The cell as separate processes on DDS: starts the five nodes with the package's parameters
+//! (plus the user's files and overrides), records every topic of the cell into a bag while the
+//! reference motion runs its passes, stops all processes cleanly (SIGINT, then SIGKILL after a
+//! grace period), and computes the same metrics as `edge_servo simulate` from the bag.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context, Result};
+use nalgebra::Vector3;
+
+use crate::bag::BagReader;
+use crate::cell::CellConfig;
+use crate::kinematics::JointVector;
+use crate::layout::Layout;
+use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
+use crate::ros::convert::{seconds, JointOrder};
+use crate::ros::msg::{
+    DiagnosticArray, Float64MultiArray, JointState, JointTrajectory, Path as PathMsg,
+};
+use crate::ros::recorder::Recorder;
+use crate::ros::topics::{self, CELL_TOPICS};
+use crate::trajectory::TrajectoryParams;
+
+/// The nodes of the cell, in start order.
+pub const NODES: [&str; 5] = [
+    "sim_joint_state",
+    "sim_camera",
+    "edge_extractor",
+    "impedance_trajectory",
+    "joint_feedforward",
+];
+
+/// What to launch.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// Where the node binaries are.
+    pub bin_dir: PathBuf,
+    /// Output directory: `bag/`, `logs/`, `metrics.json`.
+    pub out: PathBuf,
+    /// Extra parameter files for every node.
+    pub param_files: Vec<PathBuf>,
+    /// `-p name:=value` per node.
+    pub overrides: BTreeMap<String, Vec<String>>,
+    /// How long the reference motion runs [s], after the cell is up.
+    pub run_time: f64,
+    /// Longest wait for the first joint state [s].
+    pub startup_timeout: f64,
+}
+
+/// What a launch did.
+#[derive(Debug)]
+pub struct LaunchRun {
+    pub bag: PathBuf,
+    pub messages: u64,
+    /// Each node's exit status (None: had to be killed).
+    pub exits: Vec<(String, Option<i32>)>,
+    pub interrupted: bool,
+}
+
+fn spawn(opts: &LaunchOptions, node: &str) -> Result<Child> {
+    let exe = opts.bin_dir.join(node);
+    if !exe.is_file() {
+        return Err(anyhow!(
+            "{} not found; build the nodes first: cargo build --release --bins",
+            exe.display()
+        ));
+    }
+    let logs = opts.out.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let log = File::create(logs.join(format!("{node}.log")))?;
+    let mut cmd = Command::new(&exe);
+    cmd.arg("--ros-args");
+    for f in &opts.param_files {
+        cmd.arg("--params-file").arg(f);
+    }
+    for p in opts.overrides.get(node).into_iter().flatten() {
+        cmd.arg("-p").arg(p);
+    }
+    cmd.stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log);
+    cmd.spawn()
+        .with_context(|| format!("starting {}", exe.display()))
+}
+
+fn signal(child: &Child, sig: libc::c_int) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, sig);
+    }
+}
+
+/// Runs the cell: recorder, nodes, the passes, then a clean stop. `running` turns false on
+/// Ctrl-C, which ends the run early (still cleanly). `progress` gets 0..1.
+pub fn run(
+    opts: &LaunchOptions,
+    running: &AtomicBool,
+    progress: &mut dyn FnMut(f64),
+) -> Result<LaunchRun> {
+    std::fs::create_dir_all(&opts.out)?;
+    let bag = opts.out.join("bag");
+    if bag.exists() {
+        std::fs::remove_dir_all(&bag)
+            .with_context(|| format!("removing the old bag {}", bag.display()))?;
+    }
+    let topics: Vec<_> = CELL_TOPICS.to_vec();
+    let recorder = Recorder::start(&bag, &topics)?;
+    let mut children = Vec::new();
+    for node in NODES {
+        match spawn(opts, node) {
+            Ok(c) => children.push((node.to_string(), c)),
+            Err(e) => {
+                for (_, c) in &children {
+                    signal(c, libc::SIGINT);
+                }
+                return Err(e);
+            }
+        }
+    }
+    // Wait for the cell to come up (the first message recorded), then run the passes.
+    let started = Instant::now();
+    let mut up: Option<Instant> = None;
+    let mut interrupted = false;
+    loop {
+        std::thread::sleep(Duration::from_millis(20));
+        if !running.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+        let exited = children
+            .iter_mut()
+            .find_map(|(name, c)| c.try_wait().ok().flatten().map(|s| (name.clone(), s)));
+        if let Some((name, status)) = exited {
+            running.store(false, Ordering::SeqCst);
+            let log = opts.out.join("logs").join(format!("{name}.log"));
+            let text = std::fs::read_to_string(&log).unwrap_or_default();
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = lines[lines.len().saturating_sub(5)..].join("\n");
+            for (_, other) in &children {
+                signal(other, libc::SIGINT);
+            }
+            let _ = recorder.finish();
+            return Err(anyhow!(
+                "{name} exited early ({status}); the end of its log {}:\n{tail}",
+                log.display()
+            ));
+        }
+        match up {
+            None if recorder.messages() > 0 => up = Some(Instant::now()),
+            None if started.elapsed().as_secs_f64() > opts.startup_timeout => {
+                for (_, c) in &children {
+                    signal(c, libc::SIGINT);
+                }
+                let _ = recorder.finish();
+                return Err(anyhow!(
+                    "no message from the cell after {} s (logs in {})",
+                    opts.startup_timeout,
+                    opts.out.join("logs").display()
+                ));
+            }
+            Some(t) => {
+                let f = t.elapsed().as_secs_f64() / opts.run_time;
+                progress(f.min(1.0));
+                if f >= 1.0 {
+                    break;
+                }
+            }
+            None => {}
+        }
+    }
+    // Stop the nodes, give them time to leave the graph, then the recorder.
+    for (_, c) in &children {
+        signal(c, libc::SIGINT);
+    }
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut exits = Vec::new();
+    for (name, mut c) in children {
+        let status = loop {
+            match c.try_wait() {
+                Ok(Some(s)) => break s.code(),
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                _ => {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    break None;
+                }
+            }
+        };
+        exits.push((name, status));
+    }
+    let messages = recorder.messages();
+    recorder.finish().context("closing the bag")?;
+    Ok(LaunchRun {
+        bag,
+        messages,
+        exits,
+        interrupted,
+    })
+}
+
+/// The metrics of a recorded run, computed as `simulate` computes them: per `/joint_states`
+/// cycle, the desired position of that cycle (the last `/edge_servo/desired_path` with its
+/// stamp: replans replace earlier ones), the actual TCP position from the measured joint angles,
+/// the command sent in the cycle and the true edge of `layout`. The reference motion starts
+/// `start_delay` after the first desired trajectory.
+pub fn metrics_from_bag(
+    bag: &Path,
+    cell: &CellConfig,
+    layout: &Layout,
+    trajectory: &TrajectoryParams,
+    passes: usize,
+) -> Result<Metrics> {
+    let reader = BagReader::open(bag)?;
+    let order = JointOrder::new(cell.model.joint_names());
+    let mut states: Vec<(i64, JointVector)> = Vec::new();
+    let mut desired: BTreeMap<i64, Vector3<f64>> = BTreeMap::new();
+    let mut commands: Vec<(u64, JointVector)> = Vec::new();
+    let mut first_trajectory: Option<f64> = None;
+    let mut hits = 0u64;
+    for m in reader.messages() {
+        let m = m?;
+        match m.topic.name.as_str() {
+            topics::JOINT_STATES => {
+                let msg: JointState = m.decode()?;
+                if let Ok((q, _)) = order.joint_state(&msg) {
+                    states.push((msg.header.stamp.to_nanos(), q));
+                }
+            }
+            topics::DESIRED_PATH => {
+                let msg: PathMsg = m.decode()?;
+                if let Some(p) = msg.poses.first() {
+                    let p = &p.pose.position;
+                    desired.insert(msg.header.stamp.to_nanos(), Vector3::new(p.x, p.y, p.z));
+                }
+            }
+            topics::DESIRED_TRAJECTORY => {
+                let msg: JointTrajectory = m.decode()?;
+                first_trajectory.get_or_insert(seconds(&msg.header.stamp));
+            }
+            topics::COMMANDS => {
+                let msg: Float64MultiArray = m.decode()?;
+                if let Ok(q) = order.command(&msg.data) {
+                    commands.push((m.log_time_ns, q));
+                }
+            }
+            topics::DIAGNOSTICS => {
+                let msg: DiagnosticArray = m.decode()?;
+                for s in msg
+                    .status
+                    .iter()
+                    .filter(|s| s.name.ends_with("impedance_trajectory"))
+                {
+                    if let Some(kv) = s.values.iter().find(|kv| kv.key == "accel_limit_hits") {
+                        hits = kv.value.parse().unwrap_or(hits);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    let t_first = first_trajectory
+        .ok_or_else(|| anyhow!("{}: no desired trajectory recorded", bag.display()))?;
+    let t0 = trajectory.filter.cycle_time;
+    let run_time = passes as f64 * cell.reference.pass_duration();
+    let edge = layout.edge();
+    let mut trace = Vec::new();
+    let mut ci = 0;
+    let mut command = cell.start;
+    for (stamp, q) in &states {
+        let Some(d) = desired.get(stamp) else {
+            continue;
+        };
+        let t = &(*stamp as f64 * 1e-9);
+        // The newest command logged before the next cycle.
+        let until = ((t + t0) * 1e9) as u64;
+        while ci < commands.len() && commands[ci].0 <= until {
+            command = commands[ci].1;
+            ci += 1;
+        }
+        let tau = t - t_first - trajectory.start_delay;
+        let reference = cell.reference.state(tau.max(0.0)).position;
+        let actual = cell.ik.fk(q).translation.vector;
+        trace.push(CycleSample {
+            t: t - t_first,
+            moving: tau >= 0.0 && tau <= run_time,
+            reference: reference.into(),
+            desired: (*d).into(),
+            actual: actual.into(),
+            edge_at_desired: edge.x_at(d.y),
+            edge_at_actual: edge.x_at(actual.y),
+            edge_at_reference: edge.x_at(reference.y),
+            command,
+            limited: false,
+        });
+    }
+    if trace.is_empty() {
+        return Err(anyhow!(
+            "{}: no cycle with both a joint state and a desired path",
+            bag.display()
+        ));
+    }
+    let f = &trajectory.filter;
+    let options = MetricsOptions {
+        cycle_time: t0,
+        ..Default::default()
+    };
+    let mut m = metrics::compute(
+        &trace,
+        &options,
+        (
+            f.method.as_str(),
+            f.d[0],
+            f.m[0],
+            &crate::sim::layout_label(layout),
+        ),
+    );
+    m.accel_limit_hits = hits;
+    Ok(m)
+}
