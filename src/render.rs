@@ -5,13 +5,23 @@
 //! sheet grey levels by the fraction of the pixel square the projected sheets cover, so the
 //! sub-pixel position of an edge is really in the image. Coverage is accumulated with the
 //! signed-area scan converter of font rasterisers (one pass over each projected polygon edge,
-//! one prefix sum per row). Optional, seeded: Gaussian blur, a per-frame exposure gain and
-//! Gaussian pixel noise. With distortion, polygon edges are subdivided into pieces of at most
-//! 2 px before distorting, so curved images of straight edges are followed to well below a
-//! hundredth of a pixel.
+//! one prefix sum per row, summed only where an edge passed). Optional, seeded: Gaussian blur,
+//! a per-frame exposure gain and Gaussian pixel noise. With distortion, polygon edges are
+//! subdivided into pieces of at most 2 px before distorting, so curved images of straight
+//! edges are followed to well below a hundredth of a pixel.
+//!
+//! The noise is not drawn afresh for every pixel of every frame. [`Renderer::new`] draws a
+//! table of Gaussian samples once from the seed (one table row of `width + 1024` samples per
+//! image row), and frame `n` reads each image row from its table row at an offset (0..1024)
+//! and with a sign drawn from the seeded stream of frame `n`. So the noise of a frame is a
+//! fixed pseudo-random field picked by those 480 draws: deterministic (same seed and frame,
+//! same bytes), with the requested standard deviation (quantised to 1/32 grey level, cut at
+//! 6 sigma), and uncorrelated between neighbouring pixels of a row, of a column and of two
+//! frames (the tests measure all three). What it is not is a fresh field per frame: row `v`
+//! of any two frames is cut from the same table row, shifted.
 
 use nalgebra::{Isometry3, Point3};
-use rand::{RngExt, SeedableRng};
+use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -110,6 +120,19 @@ impl RenderParams {
 const NEAR_PLANE: f64 = 1e-3;
 /// Longest piece of a projected edge before distortion [px].
 const MAX_PIECE_PX: f64 = 2.0;
+/// Width of the pixel blocks whose coverage is either one constant or stored per pixel [px].
+const BLOCK: usize = 32;
+const _: () = assert!(BLOCK <= 64, "a block's non-zero cells are a u64 mask");
+/// Coverage values this close are taken as equal: a block whose pixels are within it of its
+/// first pixel has that one value, and blocks within it of their neighbours are not blurred.
+/// It is a rounding error of the f32 sums (where sheets overlap, the coverage is 1 only to a
+/// few 1e-7), 1.6e-3 grey levels at the default contrast.
+const COVERAGE_TOLERANCE: f32 = 1e-5;
+/// Fractional bits of the fixed-point grey levels of the noisy output pass.
+const FRAC_BITS: u32 = 5;
+/// Each row of the noise table has this many more samples than the image has columns; a
+/// frame reads each row at a seeded offset below it.
+const NOISE_SHIFT: usize = 1024;
 
 /// Renders layouts into caller-owned mono8 buffers; holds its work buffers, so rendering
 /// the same layout again does not allocate.
@@ -127,18 +150,49 @@ const MAX_PIECE_PX: f64 = 2.0;
 /// assert_eq!(img[300 * 640 + 320], 200);
 /// assert_eq!(img[180 * 640 + 320], 40);
 /// ```
+///
+/// # How a frame is computed
+/// Rows are cut into blocks of 32 pixels. Only blocks that a projected polygon edge passes
+/// through get per-pixel coverage; every other block has one coverage value, the prefix sum
+/// at its start (`0` or `1`). Blur is computed only for blocks within the kernel radius of a
+/// change of coverage: a normalised kernel leaves a constant neighbourhood unchanged. The
+/// noise of a frame comes from a table of seeded Gaussian samples built once in
+/// [`Renderer::new`]: row `v` of frame `n` reads the table's row `v` at an offset and with a
+/// sign drawn from the seeded stream of frame `n`.
 #[derive(Debug, Clone)]
 pub struct Renderer {
     camera: CameraModel,
     params: RenderParams,
     width: usize,
     height: usize,
-    /// Signed area differences, `height` rows of `width + 2`.
+    /// Signed area differences, `height` rows of `width + 2`; all zero between frames.
     acc: Vec<f32>,
-    /// Coverage per pixel, 0..=1.
+    /// Blocks per image row (`ceil(width / BLOCK)`).
+    blocks: usize,
+    /// 64-bit words per row of a block mask, for the `ceil((width + 2) / BLOCK)` blocks of
+    /// a row of `acc`.
+    words: usize,
+    /// Blocks of `acc` written by the scan converter; after the prefix pass, the blocks
+    /// with per-pixel coverage in `cov`.
+    explicit: Vec<u64>,
+    /// Coverage of each block, NaN for an explicit block.
+    block_cov: Vec<f32>,
+    /// Coverage per pixel, 0..=1, valid in explicit blocks (and, while blurring, in the
+    /// constant blocks the blur reads).
     cov: Vec<f32>,
+    /// Blocks whose output is computed per pixel (explicit, or changed by the blur).
+    dirty: Vec<u64>,
+    /// Blocks of the horizontal blur pass.
+    hmask: Vec<u64>,
+    /// Horizontal blur of `cov`, valid in `hmask`.
     tmp: Vec<f32>,
+    /// One row of coverage or of fixed-point grey levels.
+    row_cov: Vec<f32>,
+    row_level: Vec<i16>,
     kernel: Vec<f32>,
+    /// Gaussian noise samples in units of `2^-FRAC_BITS` grey levels, `height` rows of
+    /// `width + NOISE_SHIFT`; empty without noise.
+    noise: Vec<i16>,
     poly3: Vec<[f64; 3]>,
     clip3: Vec<[f64; 3]>,
     poly: Vec<[f64; 2]>,
@@ -148,21 +202,34 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// A renderer for images of `camera`.
+    /// A renderer for images of `camera`. With noise this draws the noise table, about
+    /// `2 * height * (width + 1024)` bytes (1.6 MB for 640 x 480).
     pub fn new(camera: CameraModel, params: RenderParams) -> Result<Self, RenderError> {
         params.validate()?;
         let (width, height) = (camera.width() as usize, camera.height() as usize);
         let kernel = gaussian_kernel(params.blur_sigma);
         let norm_box = normalized_box(&camera);
+        let blocks = width.div_ceil(BLOCK);
+        let words = (width + 2).div_ceil(BLOCK).div_ceil(64);
+        let noise = noise_table(&params, width + NOISE_SHIFT, height);
         Ok(Self {
             camera,
             params,
             width,
             height,
             acc: vec![0.0; (width + 2) * height],
+            blocks,
+            words,
+            explicit: vec![0; words * height],
+            block_cov: vec![0.0; blocks * height],
             cov: vec![0.0; width * height],
+            dirty: vec![0; words * height],
+            hmask: vec![0; words * height],
             tmp: vec![0.0; width * height],
+            row_cov: vec![0.0; width],
+            row_level: vec![0; width],
             kernel,
+            noise,
             poly3: Vec::new(),
             clip3: Vec::new(),
             poly: Vec::new(),
@@ -181,9 +248,21 @@ impl Renderer {
         &self.params
     }
 
-    /// Sheet coverage of each pixel (row-major, 0..=1) of the last frame, before blur.
-    pub fn coverage(&self) -> &[f32] {
-        &self.cov
+    /// Sheet coverage (0..=1) of pixel `(u, v)` in the last frame, before blur.
+    ///
+    /// # Panics
+    /// If `(u, v)` is outside the image.
+    pub fn coverage(&self, u: usize, v: usize) -> f32 {
+        assert!(
+            u < self.width && v < self.height,
+            "pixel ({u}, {v}) outside the image"
+        );
+        let b = u / BLOCK;
+        if mask_get(&self.explicit[v * self.words..], b) {
+            self.cov[v * self.width + u]
+        } else {
+            self.block_cov[v * self.blocks + b]
+        }
     }
 
     /// Renders `layout` seen from `pose` (`T_base_camera_optical`) into `out`, a tightly packed
@@ -209,19 +288,6 @@ impl Renderer {
         let p = &self.params;
         let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
         rng.set_stream(frame);
-        let blurred = if self.kernel.len() > 1 {
-            blur(
-                &self.cov,
-                &mut self.tmp,
-                &mut self.acc,
-                self.width,
-                self.height,
-                &self.kernel,
-            );
-            &self.acc[..expected]
-        } else {
-            &self.cov[..]
-        };
         let gain = if p.exposure_jitter > 0.0 {
             let g: f64 = rng.sample(StandardNormal);
             (1.0 + p.exposure_jitter * g).clamp(0.5, 1.5)
@@ -230,25 +296,94 @@ impl Renderer {
         } as f32;
         let light = p.light as f32 * gain;
         let contrast = (p.dark - p.light) as f32 * gain;
-        let sigma = p.noise_sigma as f32;
-        if sigma > 0.0 {
-            for (o, &c) in out.iter_mut().zip(blurred) {
-                let n: f32 = rng.sample(StandardNormal);
-                *o = (light + contrast * c + sigma * n).round().clamp(0.0, 255.0) as u8;
-            }
+        let blurred = self.kernel.len() > 1;
+        if blurred {
+            self.blur();
         } else {
-            for (o, &c) in out.iter_mut().zip(blurred) {
-                *o = (light + contrast * c).round().clamp(0.0, 255.0) as u8;
+            self.dirty.copy_from_slice(&self.explicit);
+        }
+        let (w, words, nb) = (self.width, self.words, self.blocks);
+        let r = self.kernel.len() / 2;
+        let noisy = !self.noise.is_empty();
+        let slot = w + NOISE_SHIFT;
+        for (y, out_row) in out.chunks_exact_mut(w).enumerate() {
+            let dirty = &self.dirty[y * words..(y + 1) * words];
+            let block_cov = &self.block_cov[y * nb..(y + 1) * nb];
+            // Coverage of the per-pixel blocks of this row.
+            for_each_run(dirty, nb, |b0, b1, set| {
+                if !set {
+                    return;
+                }
+                let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
+                let dst = &mut self.row_cov[x0..x1];
+                if blurred {
+                    dst.fill(0.0);
+                    for (k, &kv) in self.kernel.iter().enumerate() {
+                        let yi = (y + k).saturating_sub(r).min(self.height - 1);
+                        let src = &self.tmp[yi * w + x0..yi * w + x1];
+                        for (d, &t) in dst.iter_mut().zip(src) {
+                            *d += kv * t;
+                        }
+                    }
+                } else {
+                    dst.copy_from_slice(&self.cov[y * w + x0..y * w + x1]);
+                }
+            });
+            if noisy {
+                let bits = rng.next_u32() as usize;
+                let (offset, negate) = ((bits >> 1) % NOISE_SHIFT, bits & 1 == 1);
+                let noise = &self.noise[y * slot + offset..y * slot + offset + w];
+                let row_level = &mut self.row_level;
+                let row_cov = &self.row_cov;
+                for_each_run(dirty, nb, |b0, b1, set| {
+                    let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
+                    let (noise, out) = (&noise[x0..x1], &mut out_row[x0..x1]);
+                    if set {
+                        let level = &mut row_level[x0..x1];
+                        for (l, &c) in level.iter_mut().zip(&row_cov[x0..x1]) {
+                            *l = fixed_level(light + contrast * c);
+                        }
+                        add_noise(level, noise, negate, out);
+                    } else {
+                        for_each_value(block_cov, b0, b1, |c0, c1, c| {
+                            let (c0, c1) = (c0 * BLOCK - x0, (c1 * BLOCK).min(w) - x0);
+                            let level = fixed_level(light + contrast * c);
+                            add_noise_to(level, &noise[c0..c1], negate, &mut out[c0..c1]);
+                        });
+                    }
+                });
+            } else {
+                let row_cov = &self.row_cov;
+                for_each_run(dirty, nb, |b0, b1, set| {
+                    let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
+                    if set {
+                        for (o, &c) in out_row[x0..x1].iter_mut().zip(&row_cov[x0..x1]) {
+                            *o = grey(light + contrast * c);
+                        }
+                    } else {
+                        for_each_value(block_cov, b0, b1, |c0, c1, c| {
+                            let (c0, c1) = (c0 * BLOCK, (c1 * BLOCK).min(w));
+                            out_row[c0..c1].fill(grey(light + contrast * c));
+                        });
+                    }
+                });
             }
         }
         Ok(())
     }
 
-    /// Fills `cov` with the exact area coverage of the projected sheets.
+    /// Fills `explicit`, `block_cov` and `cov` with the exact area coverage of the
+    /// projected sheets; leaves `acc` zero.
     fn rasterize(&mut self, layout: &Layout, pose: &Isometry3<f64>) {
+        self.scan_convert(layout, pose);
+        self.prefix_sums();
+    }
+
+    /// Adds the signed area differences of every projected sheet to `acc` and marks the
+    /// blocks written in `explicit`.
+    fn scan_convert(&mut self, layout: &Layout, pose: &Isometry3<f64>) {
         let (w, h) = (self.width as f64, self.height as f64);
-        let stride = self.width + 2;
-        self.acc.fill(0.0);
+        self.explicit.fill(0);
         let inv = pose.inverse();
         let z = layout.plane_z();
         for sheet in layout.sheets() {
@@ -295,22 +430,357 @@ impl Renderer {
             if n < 3 {
                 continue;
             }
+            let mut raster = Raster {
+                acc: &mut self.acc,
+                touched: &mut self.explicit,
+                words: self.words,
+                w: self.width,
+                h: self.height,
+            };
             for i in 0..n {
-                let (a, b) = (self.poly[i], self.poly[(i + 1) % n]);
-                accumulate_edge(&mut self.acc, stride, self.width, self.height, a, b);
+                raster.edge(self.poly[i], self.poly[(i + 1) % n]);
             }
         }
-        for (row, cov) in self
-            .acc
-            .chunks_exact(stride)
-            .zip(self.cov.chunks_exact_mut(self.width))
-        {
+    }
+
+    /// Prefix sums of `acc`, block by block: a block the scan converter did not touch has
+    /// the running sum throughout, so it is summed no further (adding its zeros would not
+    /// change a bit).
+    fn prefix_sums(&mut self) {
+        let stride = self.width + 2;
+        let (w, words, nb) = (self.width, self.words, self.blocks);
+        for y in 0..self.height {
+            let acc = &mut self.acc[y * stride..(y + 1) * stride];
+            let cov = &mut self.cov[y * w..(y + 1) * w];
+            let touched = &mut self.explicit[y * words..(y + 1) * words];
+            let block_cov = &mut self.block_cov[y * nb..(y + 1) * nb];
             let mut sum = 0.0f32;
-            for (c, &a) in cov.iter_mut().zip(row) {
-                sum += a;
-                *c = sum.abs().min(1.0);
+            for (b, bc) in block_cov.iter_mut().enumerate() {
+                if mask_get(touched, b) {
+                    let (x0, x1) = (b * BLOCK, ((b + 1) * BLOCK).min(w));
+                    let (acc, cov) = (&mut acc[x0..x1], &mut cov[x0..x1]);
+                    // The sum changes only at non-zero cells: runs of 8 zeros are filled.
+                    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                    let mut value = sum.abs().min(1.0);
+                    for (a8, c8) in acc.chunks_mut(8).zip(cov.chunks_mut(8)) {
+                        if a8.iter().fold(false, |nz, &a| nz | (a != 0.0)) {
+                            for (a, c) in a8.iter_mut().zip(c8) {
+                                sum += *a;
+                                *a = 0.0;
+                                value = sum.abs().min(1.0);
+                                *c = value;
+                                (lo, hi) = (lo.min(value), hi.max(value));
+                            }
+                        } else {
+                            c8.fill(value);
+                            (lo, hi) = (lo.min(value), hi.max(value));
+                        }
+                    }
+                    let first = cov[0];
+                    // Touched but constant (an image border, where sheets overlap) up to the
+                    // rounding of the sums: one value.
+                    if hi - first <= COVERAGE_TOLERANCE && first - lo <= COVERAGE_TOLERANCE {
+                        *bc = first;
+                        mask_clear(touched, b);
+                    } else {
+                        *bc = f32::NAN;
+                    }
+                } else {
+                    *bc = sum.abs().min(1.0);
+                }
+            }
+            // The two cells past the last pixel take the right ends of edges; never summed.
+            acc[w..].fill(0.0);
+            keep_below(touched, nb);
+        }
+    }
+
+    /// Marks the blocks the blur changes in `dirty`, and fills `tmp` with the horizontal
+    /// pass over the blocks the vertical pass of those reads.
+    fn blur(&mut self) {
+        let (w, h, words, nb) = (self.width, self.height, self.words, self.blocks);
+        let r = self.kernel.len() / 2;
+        let reach = r.div_ceil(BLOCK);
+        // hmask (as scratch): blocks that are explicit, or constant and different from the
+        // block below or a constant block beside.
+        for y in 0..h {
+            let row = &mut self.hmask[y * words..(y + 1) * words];
+            row.copy_from_slice(&self.explicit[y * words..(y + 1) * words]);
+            let bc = &self.block_cov[y * nb..(y + 1) * nb];
+            for (i, pair) in bc.windows(2).enumerate() {
+                // False for NaN: explicit blocks are in already.
+                if (pair[0] - pair[1]).abs() > COVERAGE_TOLERANCE {
+                    mask_set(row, i);
+                    mask_set(row, i + 1);
+                }
+            }
+            if y + 1 < h {
+                let (a, b) = (
+                    &self.block_cov[y * nb..(y + 1) * nb],
+                    &self.block_cov[(y + 1) * nb..(y + 2) * nb],
+                );
+                for (i, (x, z)) in a.iter().zip(b).enumerate() {
+                    if (x - z).abs() > COVERAGE_TOLERANCE {
+                        mask_set(row, i);
+                    }
+                }
             }
         }
+        // dirty: within the kernel of such a block.
+        for y in 0..h {
+            let (lo, hi) = (y.saturating_sub(r), (y + r).min(h - 1));
+            let dirty = &mut self.dirty[y * words..(y + 1) * words];
+            dirty.fill(0);
+            for yy in lo..=hi {
+                for (d, &s) in dirty
+                    .iter_mut()
+                    .zip(&self.hmask[yy * words..(yy + 1) * words])
+                {
+                    *d |= s;
+                }
+            }
+            keep_below(dirty, nb);
+            dilate(dirty, reach, nb);
+        }
+        // hmask: blocks of the horizontal pass, the rows the vertical pass reads.
+        for y in 0..h {
+            let (lo, hi) = (y.saturating_sub(r), (y + r).min(h - 1));
+            let row = &mut self.hmask[y * words..(y + 1) * words];
+            row.fill(0);
+            for yy in lo..=hi {
+                for (d, &s) in row
+                    .iter_mut()
+                    .zip(&self.dirty[yy * words..(yy + 1) * words])
+                {
+                    *d |= s;
+                }
+            }
+        }
+        for y in 0..h {
+            let hrow = &self.hmask[y * words..(y + 1) * words];
+            let cov = &mut self.cov[y * w..(y + 1) * w];
+            let explicit = &self.explicit[y * words..(y + 1) * words];
+            let block_cov = &self.block_cov[y * nb..(y + 1) * nb];
+            // Constant blocks the horizontal pass reads get their value per pixel.
+            for_each_run(hrow, nb, |b0, b1, set| {
+                if !set {
+                    return;
+                }
+                let (c0, c1) = (b0.saturating_sub(reach), (b1 + reach).min(nb));
+                for (b, &value) in block_cov.iter().enumerate().take(c1).skip(c0) {
+                    if !mask_get(explicit, b) {
+                        let (x0, x1) = (b * BLOCK, ((b + 1) * BLOCK).min(w));
+                        cov[x0..x1].fill(value);
+                    }
+                }
+            });
+            let tmp = &mut self.tmp[y * w..(y + 1) * w];
+            let kernel = &self.kernel;
+            for_each_run(hrow, nb, |b0, b1, set| {
+                if set {
+                    let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
+                    blur_row(cov, &mut tmp[x0..x1], x0, kernel);
+                }
+            });
+        }
+    }
+}
+
+/// The horizontal pass of the separable Gaussian blur on pixels `x0..x0 + dst.len()` of
+/// `row`, clamping at the borders; sums in kernel order.
+fn blur_row(row: &[f32], dst: &mut [f32], x0: usize, kernel: &[f32]) {
+    let (w, r) = (row.len(), kernel.len() / 2);
+    let x1 = x0 + dst.len();
+    // Pixels whose kernel stays inside the row.
+    let inner_lo = r.clamp(x0, x1);
+    let inner_hi = w.saturating_sub(r).clamp(inner_lo, x1);
+    let (left, rest) = dst.split_at_mut(inner_lo - x0);
+    let (inner, right) = rest.split_at_mut(inner_hi - inner_lo);
+    inner.fill(0.0);
+    for (k, &kv) in kernel.iter().enumerate().filter(|_| inner_hi > inner_lo) {
+        let src = &row[inner_lo + k - r..inner_hi + k - r];
+        for (d, &s) in inner.iter_mut().zip(src) {
+            *d += kv * s;
+        }
+    }
+    for (part, start) in [(left, x0), (right, inner_hi)] {
+        for (i, d) in part.iter_mut().enumerate() {
+            let x = start + i;
+            let mut s = 0.0;
+            for (k, &kv) in kernel.iter().enumerate() {
+                s += kv * row[(x + k).saturating_sub(r).min(w - 1)];
+            }
+            *d = s;
+        }
+    }
+}
+
+/// `x.round().clamp(0.0, 255.0) as u8` (except for a tie lost in the sum below 0.5), in a
+/// form that vectorises: `as` saturates and truncates, which is the floor for `x >= -0.5`.
+fn grey(x: f32) -> u8 {
+    (x + 0.5) as u8
+}
+
+/// Grey level `x` (`0..=382.5`, up to 255 at 1.5 times exposure) in fixed point with
+/// `FRAC_BITS` fractional bits, rounded to an even value (1/16 grey level), plus one half
+/// for rounding the result of [`add_noise`]. Noise samples are odd, so no sum is a tie.
+fn fixed_level(x: f32) -> i16 {
+    // Through i32: the saturating f32 -> i32 conversion is one instruction.
+    let half_units = (x * (1 << (FRAC_BITS - 1)) as f32 + 0.5) as i32 as i16;
+    2 * half_units + (1 << (FRAC_BITS - 1))
+}
+
+/// `out = clamp(round(level ± noise), 0, 255)` in fixed point; never overflows, since
+/// levels are below 12300 and noise samples within 19201 (see [`noise_table`]).
+fn add_noise(level: &[i16], noise: &[i16], negate: bool, out: &mut [u8]) {
+    if negate {
+        for ((o, &l), &n) in out.iter_mut().zip(level).zip(noise) {
+            *o = noisy_grey(l.wrapping_sub(n));
+        }
+    } else {
+        for ((o, &l), &n) in out.iter_mut().zip(level).zip(noise) {
+            *o = noisy_grey(l.wrapping_add(n));
+        }
+    }
+}
+
+/// [`add_noise`] on a constant level.
+fn add_noise_to(level: i16, noise: &[i16], negate: bool, out: &mut [u8]) {
+    if negate {
+        for (o, &n) in out.iter_mut().zip(noise) {
+            *o = noisy_grey(level.wrapping_sub(n));
+        }
+    } else {
+        for (o, &n) in out.iter_mut().zip(noise) {
+            *o = noisy_grey(level.wrapping_add(n));
+        }
+    }
+}
+
+fn noisy_grey(fixed: i16) -> u8 {
+    (fixed >> FRAC_BITS).clamp(0, 255) as u8
+}
+
+/// The table of Gaussian pixel noise, `rows` rows of `slot` samples of standard deviation
+/// `noise_sigma`, cut at 6 sigma, in units of `2^-FRAC_BITS` grey levels: each sample is
+/// the odd value in the middle of its 1/16 grey level, so at most 6 * 100 * 32 + 1 = 19201;
+/// seeded by `seed` alone. Empty without noise.
+fn noise_table(params: &RenderParams, slot: usize, rows: usize) -> Vec<i16> {
+    if params.noise_sigma <= 0.0 {
+        return Vec::new();
+    }
+    // A key of its own, apart from the per-frame streams of `seed_from_u64(seed)`.
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&params.seed.to_le_bytes());
+    key[8..24].copy_from_slice(b"edge_servo noise");
+    let mut rng = ChaCha8Rng::from_seed(key);
+    let scale = params.noise_sigma * f64::from(1u32 << (FRAC_BITS - 1));
+    (0..slot * rows)
+        .map(|_| {
+            let n: f64 = rng.sample(StandardNormal);
+            2 * (n.clamp(-6.0, 6.0) * scale).floor() as i16 + 1
+        })
+        .collect()
+}
+
+fn mask_get(mask: &[u64], b: usize) -> bool {
+    mask[b / 64] >> (b % 64) & 1 == 1
+}
+
+fn mask_set(mask: &mut [u64], b: usize) {
+    mask[b / 64] |= 1 << (b % 64);
+}
+
+fn mask_clear(mask: &mut [u64], b: usize) {
+    mask[b / 64] &= !(1 << (b % 64));
+}
+
+/// Calls `f(b0, b1, set)` for each maximal run `b0..b1` of blocks below `n` that are all set
+/// or all clear in `mask`, in order.
+fn for_each_run(mask: &[u64], n: usize, mut f: impl FnMut(usize, usize, bool)) {
+    let mut b = 0;
+    while b < n {
+        let set = mask_get(mask, b);
+        let e = next_with(mask, b + 1, n, !set);
+        f(b, e, set);
+        b = e;
+    }
+}
+
+/// Calls `f(c0, c1, value)` for each maximal run `c0..c1` within `b0..b1` of blocks of the
+/// same coverage `value` (bit for bit): a touched block of one value may start a new value
+/// where an edge runs along its left side.
+fn for_each_value(block_cov: &[f32], b0: usize, b1: usize, mut f: impl FnMut(usize, usize, f32)) {
+    let mut c0 = b0;
+    while c0 < b1 {
+        let value = block_cov[c0];
+        let c1 = (c0 + 1..b1)
+            .find(|&c| block_cov[c].to_bits() != value.to_bits())
+            .unwrap_or(b1);
+        f(c0, c1, value);
+        c0 = c1;
+    }
+}
+
+/// The first block from `from` below `n` whose bit is `bit`, or `n`.
+fn next_with(mask: &[u64], from: usize, n: usize, bit: bool) -> usize {
+    let mut i = from;
+    while i < n {
+        let wi = i / 64;
+        let word = if bit { mask[wi] } else { !mask[wi] } & (!0u64 << (i % 64));
+        if word != 0 {
+            return (wi * 64 + word.trailing_zeros() as usize).min(n);
+        }
+        i = (wi + 1) * 64;
+    }
+    n
+}
+
+/// Sets every block within `reach` blocks of a set block (bits from `n` on must be clear);
+/// clears the bits from `n` on.
+fn dilate(mask: &mut [u64], reach: usize, n: usize) {
+    for _ in 0..reach {
+        let mut prev = 0u64;
+        for i in 0..mask.len() {
+            let cur = mask[i];
+            let next = mask.get(i + 1).copied().unwrap_or(0);
+            mask[i] = cur | cur << 1 | prev >> 63 | cur >> 1 | next << 63;
+            prev = cur;
+        }
+    }
+    keep_below(mask, n);
+}
+
+/// Clears the bits of blocks `n..`.
+fn keep_below(mask: &mut [u64], n: usize) {
+    let full = n / 64;
+    if let Some(w) = mask.get_mut(full) {
+        *w &= (1u64 << (n % 64)) - 1;
+    }
+    for w in mask.iter_mut().skip(full + 1) {
+        *w = 0;
+    }
+}
+
+/// The scan converter's target: signed area differences and the blocks written.
+struct Raster<'a> {
+    acc: &'a mut [f32],
+    touched: &'a mut [u64],
+    words: usize,
+    w: usize,
+    h: usize,
+}
+
+impl Raster<'_> {
+    /// [`accumulate_edge`], marking the blocks it writes.
+    fn edge(&mut self, a: [f64; 2], b: [f64; 2]) {
+        let (words, touched) = (self.words, &mut *self.touched);
+        accumulate_edge(self.acc, self.w + 2, self.w, self.h, a, b, |row, i0, i1| {
+            let mask = &mut touched[row * words..(row + 1) * words];
+            for blk in i0 / BLOCK..=i1 / BLOCK {
+                mask_set(mask, blk);
+            }
+        });
     }
 }
 
@@ -361,9 +831,19 @@ fn ramp_integral(t: f64) -> f64 {
 
 /// Adds the signed area differences of the directed edge `a -> b` (raster coordinates:
 /// pixel `(i, j)` covers `[i, i+1) x [j, j+1)`, all points inside `[0, w] x [0, h]`), so that
-/// the prefix sum along each row gives the covered fraction of each pixel.
-fn accumulate_edge(acc: &mut [f32], stride: usize, w: usize, h: usize, a: [f64; 2], b: [f64; 2]) {
-    if a[1] == b[1] {
+/// the prefix sum along each row gives the covered fraction of each pixel. Calls
+/// `written(row, first, last)` with the cells `first..=last` it adds to in each row.
+fn accumulate_edge(
+    acc: &mut [f32],
+    stride: usize,
+    w: usize,
+    h: usize,
+    a: [f64; 2],
+    b: [f64; 2],
+    mut written: impl FnMut(usize, usize, usize),
+) {
+    // Horizontal, or on the right border: it adds nothing to the prefix sums of the pixels.
+    if a[1] == b[1] || a[0] >= w as f64 && b[0] >= w as f64 {
         return;
     }
     let (dir, top, bottom) = if a[1] < b[1] {
@@ -372,8 +852,9 @@ fn accumulate_edge(acc: &mut [f32], stride: usize, w: usize, h: usize, a: [f64; 
         (-1.0, b, a)
     };
     let dxdy = (bottom[0] - top[0]) / (bottom[1] - top[1]);
-    let first = top[1].floor().max(0.0) as usize;
-    let last = (bottom[1].ceil().max(0.0) as usize).min(h);
+    // All coordinates are >= 0: `as usize` is the floor (and no call into libm).
+    let first = top[1].max(0.0) as i64 as usize;
+    let last = ceil_usize(bottom[1]).min(h);
     for row in first..last {
         let y0 = (row as f64).max(top[1]);
         let y1 = ((row + 1) as f64).min(bottom[1]);
@@ -388,13 +869,14 @@ fn accumulate_edge(acc: &mut [f32], stride: usize, w: usize, h: usize, a: [f64; 
             xa.max(xb).clamp(0.0, w as f64),
         );
         let line = &mut acc[row * stride..(row + 1) * stride];
-        let i0 = lo.floor() as usize;
-        let i1 = (hi.ceil() as usize).max(i0);
+        let i0 = lo as i64 as usize;
+        let i1 = ceil_usize(hi).max(i0);
         if i1 <= i0 + 1 {
             // Within one pixel: it is covered right of the segment's mean x.
             let xm = 0.5 * (lo + hi) - i0 as f64;
             line[i0] += (d * (1.0 - xm)) as f32;
             line[i0 + 1] += (d * xm) as f32;
+            written(row, i0, i0 + 1);
         } else {
             // Pixel i is covered by the mean over x in [lo, hi] of clamp(i + 1 - x, 0, 1).
             let inv = 1.0 / (hi - lo);
@@ -409,8 +891,15 @@ fn accumulate_edge(acc: &mut [f32], stride: usize, w: usize, h: usize, a: [f64; 
                 *cell += (d * (c - prev)) as f32;
                 prev = c;
             }
+            written(row, i0, i1);
         }
     }
+}
+
+/// `x.max(0).ceil()` as an index (through i64, which converts in one instruction).
+fn ceil_usize(x: f64) -> usize {
+    let t = x.max(0.0) as i64;
+    (t + i64::from((t as f64) < x)) as usize
 }
 
 fn gaussian_kernel(sigma: f64) -> Vec<f32> {
@@ -425,32 +914,6 @@ fn gaussian_kernel(sigma: f64) -> Vec<f32> {
     k.iter().map(|v| (v / s) as f32).collect()
 }
 
-/// Separable Gaussian blur of `src` into `dst[..w * h]`, clamping at the borders.
-fn blur(src: &[f32], tmp: &mut [f32], dst: &mut [f32], w: usize, h: usize, kernel: &[f32]) {
-    let r = kernel.len() / 2;
-    for (srow, trow) in src.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
-        for (x, t) in trow.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for (k, &kv) in kernel.iter().enumerate() {
-                let xi = (x + k).saturating_sub(r).min(w - 1);
-                s += kv * srow[xi];
-            }
-            *t = s;
-        }
-    }
-    for y in 0..h {
-        let drow = &mut dst[y * w..(y + 1) * w];
-        drow.fill(0.0);
-        for (k, &kv) in kernel.iter().enumerate() {
-            let yi = (y + k).saturating_sub(r).min(h - 1);
-            for (d, &t) in drow.iter_mut().zip(&tmp[yi * w..(yi + 1) * w]) {
-                *d += kv * t;
-            }
-        }
-    }
-}
-
-/// A box in normalised undistorted coordinates that contains the undistorted image border
 /// with 10 % margin: clipping to it keeps everything that can appear in the image.
 fn normalized_box(camera: &CameraModel) -> [f64; 4] {
     let (w, h) = (camera.width() as f64, camera.height() as f64);
@@ -488,7 +951,8 @@ mod tests {
         let stride = w + 2;
         let mut acc = vec![0.0f32; stride * h];
         for i in 0..poly.len() {
-            accumulate_edge(&mut acc, stride, w, h, poly[i], poly[(i + 1) % poly.len()]);
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            accumulate_edge(&mut acc, stride, w, h, a, b, |_, _, _| {});
         }
         let mut cov = vec![0.0; w * h];
         for (row, c) in acc.chunks_exact(stride).zip(cov.chunks_exact_mut(w)) {
@@ -582,7 +1046,7 @@ mod tests {
             // Column u: the coverage sum down the column is the number of covered rows, that
             // is the edge's v (pixel edge at v - 0.5) counted from the top border.
             for u in [5usize, 100, 320, 600] {
-                let covered: f64 = (0..480).map(|v| r.coverage()[v * 640 + u] as f64).sum();
+                let covered: f64 = (0..480).map(|v| r.coverage(u, v) as f64).sum();
                 // Sheet is at x >= 0.6537: towards smaller v. The edge crosses column u at the
                 // v where the pixel's ray meets x = 0.6537.
                 let (mut lo, mut hi) = (0.0, 479.0);
@@ -683,5 +1147,362 @@ mod tests {
         );
         r.render(&layout, &up, 0, &mut img).unwrap();
         assert!(img.iter().all(|&p| p == 200));
+    }
+
+    /// The whole-frame computation the block shortcuts must agree with: the prefix sum over
+    /// every cell, the separable blur over every pixel, the noise-free grey levels (same
+    /// exposure gain as `render`). Returns coverage and image.
+    fn reference(
+        r: &mut Renderer,
+        layout: &Layout,
+        pose: &Isometry3<f64>,
+        frame: u64,
+    ) -> (Vec<f32>, Vec<u8>) {
+        let (w, h) = (r.width, r.height);
+        let stride = w + 2;
+        r.scan_convert(layout, pose);
+        let mut cov = vec![0.0f32; w * h];
+        for (row, c) in r.acc.chunks_exact(stride).zip(cov.chunks_exact_mut(w)) {
+            let mut sum = 0.0f32;
+            for (ci, &a) in c.iter_mut().zip(row) {
+                sum += a;
+                *ci = sum.abs().min(1.0);
+            }
+        }
+        r.acc.fill(0.0);
+        r.explicit.fill(0);
+        let blurred = if r.kernel.len() > 1 {
+            let (mut tmp, mut dst) = (vec![0.0; w * h], vec![0.0; w * h]);
+            full_blur(&cov, &mut tmp, &mut dst, w, h, &r.kernel);
+            dst
+        } else {
+            cov.clone()
+        };
+        let p = &r.params;
+        let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
+        rng.set_stream(frame);
+        let gain = if p.exposure_jitter > 0.0 {
+            let g: f64 = rng.sample(StandardNormal);
+            (1.0 + p.exposure_jitter * g).clamp(0.5, 1.5)
+        } else {
+            1.0
+        } as f32;
+        let light = p.light as f32 * gain;
+        let contrast = (p.dark - p.light) as f32 * gain;
+        let img = blurred
+            .iter()
+            .map(|&c| (light + contrast * c).round().clamp(0.0, 255.0) as u8)
+            .collect();
+        (cov, img)
+    }
+
+    /// Separable Gaussian blur of `src` into `dst`, clamping at the borders.
+    fn full_blur(
+        src: &[f32],
+        tmp: &mut [f32],
+        dst: &mut [f32],
+        w: usize,
+        h: usize,
+        kernel: &[f32],
+    ) {
+        let r = kernel.len() / 2;
+        for (srow, trow) in src.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+            for (x, t) in trow.iter_mut().enumerate() {
+                let mut s = 0.0;
+                for (k, &kv) in kernel.iter().enumerate() {
+                    s += kv * srow[(x + k).saturating_sub(r).min(w - 1)];
+                }
+                *t = s;
+            }
+        }
+        for y in 0..h {
+            let drow = &mut dst[y * w..(y + 1) * w];
+            drow.fill(0.0);
+            for (k, &kv) in kernel.iter().enumerate() {
+                let yi = (y + k).saturating_sub(r).min(h - 1);
+                for (d, &t) in drow.iter_mut().zip(&tmp[yi * w..(yi + 1) * w]) {
+                    *d += kv * t;
+                }
+            }
+        }
+    }
+
+    fn shipped(name: &str) -> Layout {
+        Layout::load(format!(
+            "{}/params/layouts/{name}.yaml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn block_shortcuts_match_the_whole_frame_computation() {
+        // Layouts, poses, distortion and odd image sizes; without noise the image must be the
+        // whole-frame one: coverage to its rounding error, grey levels exactly (blurred: a
+        // level whose whole-frame value is within a rounding error of a tie may go either way).
+        let distorted = CameraIntrinsics {
+            d: vec![-0.15, 0.03, 0.0005, -0.0008, 0.0],
+            ..Default::default()
+        };
+        let odd = CameraIntrinsics {
+            width: 203,
+            height: 97,
+            k: [300.0, 0.0, 101.0, 0.0, 300.0, 48.0, 0.0, 0.0, 1.0],
+            ..Default::default()
+        };
+        let params = [
+            RenderParams::default(),
+            RenderParams {
+                blur_sigma: 0.6,
+                exposure_jitter: 0.03,
+                seed: 3,
+                ..Default::default()
+            },
+            RenderParams {
+                blur_sigma: 1.7,
+                light: 230.0,
+                dark: 17.0,
+                ..Default::default()
+            },
+            RenderParams {
+                blur_sigma: 10.0,
+                ..Default::default()
+            },
+        ];
+        let layouts = [shipped("sheets"), shipped("curve"), shipped("step")];
+        let mut compared = 0;
+        for intr in [CameraIntrinsics::default(), distorted, odd] {
+            let camera = CameraModel::new(intr).unwrap();
+            let (w, h) = (camera.width() as usize, camera.height() as usize);
+            for p in &params {
+                let mut r = Renderer::new(camera.clone(), p.clone()).unwrap();
+                let mut img = vec![0u8; w * h];
+                for (i, layout) in layouts.iter().enumerate() {
+                    // At y = -0.1 the steps of `step` are at the image centre: its vertical
+                    // edges lie on a block boundary.
+                    for (frame, (y, turn)) in [(-0.3, 0.0), (-0.1, 0.0), (-0.05, 0.4), (0.17, 0.8)]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let x = layout.edge().x_at(y).unwrap() + 0.01 * i as f64;
+                        let mut pose = nominal_camera_pose(&Point3::new(x, y, 0.0));
+                        pose.rotation *=
+                            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, turn);
+                        let (cov, expected) = reference(&mut r, layout, &pose, frame as u64);
+                        r.render(layout, &pose, frame as u64, &mut img).unwrap();
+                        for v in 0..h {
+                            for u in 0..w {
+                                let (c, e) = (r.coverage(u, v), cov[v * w + u]);
+                                assert!((c - e).abs() <= COVERAGE_TOLERANCE, "({u}, {v}) {c} {e}");
+                            }
+                        }
+                        let diff = img.iter().zip(&expected).filter(|(a, b)| a != b).count();
+                        let max = img
+                            .iter()
+                            .zip(&expected)
+                            .map(|(&a, &b)| a.abs_diff(b))
+                            .max()
+                            .unwrap();
+                        if p.blur_sigma == 0.0 {
+                            assert_eq!(diff, 0);
+                        } else {
+                            assert!(max <= 1 && diff * 10_000 < w * h, "{diff} differ");
+                        }
+                        compared += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(compared, 3 * 4 * 3 * 4);
+    }
+
+    /// A table out of view: every pixel is `light` plus noise.
+    fn flat_frames(params: RenderParams, frames: u64) -> Vec<Vec<f64>> {
+        let camera = CameraModel::new(CameraIntrinsics::default()).unwrap();
+        let mut r = Renderer::new(camera, params).unwrap();
+        let pose = nominal_camera_pose(&Point3::new(0.65, 0.0, 0.0));
+        let mut img = vec![0u8; 640 * 480];
+        (0..frames)
+            .map(|f| {
+                r.render(&half_plane(2.0), &pose, f, &mut img).unwrap();
+                img.iter().map(|&p| f64::from(p)).collect()
+            })
+            .collect()
+    }
+
+    /// Correlation of `a[i]` and `b[i]` over the pairs `i`.
+    fn correlation(pairs: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
+        let n = pairs.clone().count() as f64;
+        let (ma, mb) = pairs
+            .clone()
+            .fold((0.0, 0.0), |(x, y), (a, b)| (x + a / n, y + b / n));
+        let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+        for (a, b) in pairs {
+            sab += (a - ma) * (b - mb);
+            saa += (a - ma) * (a - ma);
+            sbb += (b - mb) * (b - mb);
+        }
+        sab / (saa * sbb).sqrt()
+    }
+
+    #[test]
+    fn table_noise_has_the_sigma_and_no_correlation() {
+        let (w, h) = (640, 480);
+        for sigma in [0.7, 2.5, 10.0] {
+            let frames = flat_frames(
+                RenderParams {
+                    light: 128.0,
+                    noise_sigma: sigma,
+                    seed: 11,
+                    ..Default::default()
+                },
+                4,
+            );
+            let all = || frames.iter().flatten().copied();
+            let n = (4 * w * h) as f64;
+            let mean = all().sum::<f64>() / n;
+            let var = all().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+            // Rounding to whole grey levels adds 1/12.
+            let expected = sigma * sigma + 1.0 / 12.0;
+            assert!(
+                (mean - 128.0).abs() < 0.01 * sigma,
+                "sigma {sigma}: mean {mean}"
+            );
+            assert!(
+                (var / expected - 1.0).abs() < 0.01,
+                "sigma {sigma}: var {var}"
+            );
+            for f in &frames {
+                let px = |u: usize, v: usize| f[v * w + u];
+                let right = (0..h).flat_map(|v| (0..w - 1).map(move |u| (u, v)));
+                let below = (0..h - 1).flat_map(|v| (0..w).map(move |u| (u, v)));
+                let diagonal = (0..h - 1).flat_map(|v| (0..w - 1).map(move |u| (u, v)));
+                for (name, rho) in [
+                    (
+                        "row",
+                        correlation(right.clone().map(|(u, v)| (px(u, v), px(u + 1, v)))),
+                    ),
+                    (
+                        "column",
+                        correlation(below.map(|(u, v)| (px(u, v), px(u, v + 1)))),
+                    ),
+                    (
+                        "diagonal",
+                        correlation(diagonal.map(|(u, v)| (px(u, v), px(u + 1, v + 1)))),
+                    ),
+                    (
+                        "lag 2",
+                        correlation(
+                            right
+                                .filter(|&(u, _)| u + 2 < w)
+                                .map(|(u, v)| (px(u, v), px(u + 2, v))),
+                        ),
+                    ),
+                ] {
+                    assert!(rho.abs() < 0.01, "sigma {sigma}: {name} correlation {rho}");
+                }
+                // Means of rows and of columns spread as much as independent pixels' would.
+                let row_means: Vec<f64> = (0..h)
+                    .map(|v| (0..w).map(|u| px(u, v)).sum::<f64>() / w as f64)
+                    .collect();
+                let col_means: Vec<f64> = (0..w)
+                    .map(|u| (0..h).map(|v| px(u, v)).sum::<f64>() / h as f64)
+                    .collect();
+                for (name, means, per) in [("row", row_means, w), ("column", col_means, h)] {
+                    let m = means.iter().sum::<f64>() / means.len() as f64;
+                    let v = means.iter().map(|x| (x - m).powi(2)).sum::<f64>()
+                        / (means.len() - 1) as f64;
+                    let ratio = v / (expected / per as f64);
+                    assert!(
+                        (0.75..1.33).contains(&ratio),
+                        "sigma {sigma}: {name} means {ratio}"
+                    );
+                }
+            }
+            // The same pixel in two frames.
+            for (a, b) in [(0, 1), (1, 2), (0, 3)] {
+                let rho = correlation(frames[a].iter().copied().zip(frames[b].iter().copied()));
+                assert!(rho.abs() < 0.01, "sigma {sigma}: frames {a}, {b}: {rho}");
+            }
+        }
+    }
+
+    #[test]
+    fn large_noise_saturates_without_wrapping() {
+        for light in [0.0, 255.0] {
+            let frames = flat_frames(
+                RenderParams {
+                    light,
+                    dark: 255.0 - light,
+                    noise_sigma: 100.0,
+                    ..Default::default()
+                },
+                3,
+            );
+            for f in &frames {
+                // Half the pixels clip at the level's end of the range, and the far end is
+                // reached only beyond 2.5 sigma.
+                let at_level = f.iter().filter(|&&x| x == light).count() as f64 / f.len() as f64;
+                let far = f.iter().filter(|&&x| (x - light).abs() > 250.0).count() as f64
+                    / f.len() as f64;
+                assert!((0.49..0.52).contains(&at_level), "{at_level}");
+                assert!(far < 0.02, "{far}");
+            }
+        }
+    }
+
+    #[test]
+    fn fixed_point_extremes_do_not_wrap() {
+        // The brightest level (255 at 1.5 times exposure) and the darkest, with the largest
+        // noise samples of sigma 100 either way.
+        let max_noise = 6 * 100 * (1 << FRAC_BITS) + 1;
+        for level in [382.5, 0.0] {
+            let expected = [255, 0];
+            let l = [fixed_level(level); 2];
+            let n = [max_noise as i16, -max_noise as i16];
+            let mut out = [0u8; 2];
+            add_noise(&l, &n, false, &mut out);
+            assert_eq!(out, expected);
+            add_noise(&l, &n, true, &mut out);
+            assert_eq!(out, [expected[1], expected[0]]);
+        }
+        assert_eq!(fixed_level(127.45) >> FRAC_BITS, 127);
+        assert_eq!(fixed_level(127.55) >> FRAC_BITS, 128);
+    }
+
+    proptest! {
+        #[test]
+        fn block_masks(bits in proptest::collection::vec(any::<bool>(), 1..200), reach in 0usize..4) {
+            let n = bits.len();
+            let words = (n + 3).div_ceil(64);
+            let mut mask = vec![0u64; words];
+            for (i, &b) in bits.iter().enumerate() {
+                if b {
+                    mask_set(&mut mask, i);
+                }
+            }
+            // Stray bits past n are ignored by the runs.
+            mask_set(&mut mask, n + 2);
+            let mut runs = Vec::new();
+            for_each_run(&mask, n, |b0, b1, set| runs.push((b0, b1, set)));
+            let mut i = 0;
+            for (k, &(b0, b1, set)) in runs.iter().enumerate() {
+                prop_assert_eq!(b0, i);
+                prop_assert!(b1 > b0);
+                prop_assert!(bits[b0..b1].iter().all(|&b| b == set));
+                if k > 0 {
+                    prop_assert_ne!(runs[k - 1].2, set);
+                }
+                i = b1;
+            }
+            prop_assert_eq!(i, n);
+            keep_below(&mut mask, n);
+            dilate(&mut mask, reach, n);
+            for j in 0..words * 64 {
+                let expected = j < n
+                    && (j.saturating_sub(reach)..=(j + reach).min(n - 1)).any(|k| bits[k]);
+                prop_assert_eq!(mask_get(&mask, j), expected, "bit {}", j);
+            }
+        }
     }
 }
