@@ -11,6 +11,8 @@
 //!    whose two levels differ by less than `min_contrast` has no usable edge.
 //! 3. On each line the edge is the first run of `confirm` pixels darker than the midpoint
 //!    that follows at least `confirm` lighter ones; isolated dark specks are passed over.
+//!    When the lines are image columns, all of them are scanned at once, row by row, so the
+//!    image is read in memory order.
 //! 4. Its sub-pixel position is the light area of the transition window: with local table
 //!    and sheet levels `L` and `D` just outside the window, the edge lies `sum (I - D)/(L - D)`
 //!    pixels after the start of the window. For an area-sampled straight edge this is exact
@@ -127,10 +129,12 @@ pub struct EdgePoint {
 }
 
 /// Image grey values the scan reads.
-trait Luma: Copy + Into<u32> {
+trait Luma: Copy + Ord + Into<u32> {
     const FULL_SCALE: f32;
     /// Histogram bin 0..=255.
     fn bin(self) -> usize;
+    /// The grey value `t`, if there is one.
+    fn from_threshold(t: u32) -> Option<Self>;
 }
 
 impl Luma for u8 {
@@ -138,12 +142,18 @@ impl Luma for u8 {
     fn bin(self) -> usize {
         self as usize
     }
+    fn from_threshold(t: u32) -> Option<Self> {
+        t.try_into().ok()
+    }
 }
 
 impl Luma for u16 {
     const FULL_SCALE: f32 = 65535.0;
     fn bin(self) -> usize {
         (self >> 8) as usize
+    }
+    fn from_threshold(t: u32) -> Option<Self> {
+        t.try_into().ok()
     }
 }
 
@@ -246,6 +256,7 @@ struct Candidate {
 pub struct EdgeExtractor {
     params: EdgeParams,
     luma: Vec<u16>,
+    lines: LineStates,
     candidates: Vec<Candidate>,
     points: Vec<EdgePoint>,
 }
@@ -257,6 +268,7 @@ impl EdgeExtractor {
         Ok(Self {
             params,
             luma: Vec::new(),
+            lines: LineStates::default(),
             candidates: Vec::new(),
             points: Vec::new(),
         })
@@ -301,10 +313,13 @@ impl EdgeExtractor {
             scan(
                 &self.params,
                 &mut self.candidates,
-                data,
-                step,
-                w,
-                h,
+                &mut self.lines,
+                Pixels {
+                    data,
+                    stride: step,
+                    width: w,
+                    height: h,
+                },
                 geometry,
             )?;
         } else {
@@ -321,10 +336,13 @@ impl EdgeExtractor {
             scan(
                 &self.params,
                 &mut self.candidates,
-                &self.luma,
-                w,
-                w,
-                h,
+                &mut self.lines,
+                Pixels {
+                    data: &self.luma,
+                    stride: w,
+                    width: w,
+                    height: h,
+                },
                 geometry,
             )?;
         }
@@ -397,17 +415,25 @@ impl EdgeExtractor {
     }
 }
 
+/// Grey values of `width x height` pixels, rows `stride` apart.
+#[derive(Debug, Clone, Copy)]
+struct Pixels<'a, T> {
+    data: &'a [T],
+    stride: usize,
+    width: usize,
+    height: usize,
+}
+
 /// Steps 2 to 4 of the method: candidates on every scanned line.
 fn scan<T: Luma>(
     params: &EdgeParams,
     candidates: &mut Vec<Candidate>,
-    data: &[T],
-    stride: usize,
-    w: usize,
-    h: usize,
+    lines: &mut LineStates,
+    image: Pixels<T>,
     g: ScanGeometry,
 ) -> Result<(), EdgeError> {
-    let (lo, hi) = levels(data, stride, w, h);
+    let data = image.data;
+    let (lo, hi) = levels(data, image.stride, image.width, image.height);
     let contrast = (hi - lo) / T::FULL_SCALE;
     if f64::from(contrast) < params.min_contrast {
         return Err(EdgeError::LowContrast {
@@ -417,12 +443,24 @@ fn scan<T: Luma>(
     }
     let threshold = (0.5 * (lo + hi)).ceil() as u32;
     let confirm = params.confirm as usize;
+    let line_step = params.line_step as usize;
     candidates.clear();
     candidates.reserve(g.lines);
-    for line in (0..g.lines).step_by(params.line_step as usize) {
+    // Lines next to each other in memory (image columns) are scanned all at once, row by
+    // row, instead of one by one across the rows.
+    let across = g.line_stride == 1;
+    if across {
+        first_transitions(data, &g, threshold, confirm, line_step, lines);
+    }
+    for line in (0..g.lines).step_by(line_step) {
         let base = g.base(line);
         let at = |s: usize| data[(base + s as isize * g.pos_stride) as usize].into();
-        let Some(first_dark) = first_transition(&at, g.positions, threshold, confirm) else {
+        let first = if across {
+            (lines.first[line] != NOT_FOUND).then_some(lines.first[line] as usize)
+        } else {
+            first_transition(&at, g.positions, threshold, confirm)
+        };
+        let Some(first_dark) = first else {
             continue;
         };
         if let Some(s) = refine(params, &at, g.positions, first_dark, lo, hi) {
@@ -539,12 +577,17 @@ fn scan_direction(
 /// Step 2: table (high) and sheet (low) grey levels from an Otsu split of every fourth pixel
 /// of every fourth row.
 fn levels<T: Luma>(data: &[T], stride: usize, w: usize, h: usize) -> (f32, f32) {
-    let mut hist = [0u32; 256];
+    // Four histograms, summed after: runs of one grey value do not wait on their own counts.
+    let mut hists = [[0u32; 256]; 4];
     for row in (0..h).step_by(4) {
         let line = &data[row * stride..row * stride + w];
-        for &p in line.iter().step_by(4) {
-            hist[p.bin()] += 1;
+        for (i, &p) in line.iter().step_by(4).enumerate() {
+            hists[i % 4][p.bin()] += 1;
         }
+    }
+    let mut hist = [0u32; 256];
+    for (i, c) in hist.iter_mut().enumerate() {
+        *c = hists.iter().map(|h| h[i]).sum();
     }
     let total: f64 = hist.iter().map(|&c| f64::from(c)).sum();
     let sum_all: f64 = hist
@@ -601,6 +644,104 @@ fn first_transition(
         }
     }
     None
+}
+
+/// [`first_transition`] of many lines at once.
+#[derive(Debug, Clone, Default)]
+struct LineStates {
+    /// Light pixels in a row, up to `confirm`.
+    light: Vec<u8>,
+    /// Dark pixels in a row after `confirm` light ones, saturating.
+    dark: Vec<u8>,
+    /// 1 once the line's transition is found.
+    done: Vec<u8>,
+    /// The transition of each line, or `NOT_FOUND`.
+    first: Vec<u32>,
+}
+
+const NOT_FOUND: u32 = u32::MAX;
+
+/// Step 3 on every line of `g` at once, for lines next to each other in memory
+/// (`line_stride == 1`): the same state machine as [`first_transition`], run on all lines
+/// position by position, stopping once every `line_step`-th line has its transition.
+fn first_transitions<T: Luma>(
+    data: &[T],
+    g: &ScanGeometry,
+    threshold: u32,
+    confirm: usize,
+    line_step: usize,
+    st: &mut LineStates,
+) {
+    let n = g.lines;
+    for v in [&mut st.light, &mut st.dark, &mut st.done] {
+        v.clear();
+        v.resize(n, 0);
+    }
+    st.first.clear();
+    st.first.resize(n, NOT_FOUND);
+    // A threshold above every grey value: no pixel is light.
+    let Some(threshold) = T::from_threshold(threshold) else {
+        return;
+    };
+    let c = confirm as u8;
+    let mut remaining = n.div_ceil(line_step);
+    for s in 0..g.positions {
+        let start = (g.origin + s as isize * g.pos_stride) as usize;
+        let row = &data[start..start + n];
+        if !advance(row, &mut st.light, &mut st.dark, &st.done, threshold, c) {
+            continue;
+        }
+        // Some line confirmed its dark run: find which, 32 lines at a time.
+        for (k, (dark, done)) in st.dark.chunks(32).zip(st.done.chunks_mut(32)).enumerate() {
+            let hit = dark
+                .iter()
+                .zip(&*done)
+                .fold(0u8, |h, (&d, &done)| h | (u8::from(d == c) & !done));
+            if hit == 0 {
+                continue;
+            }
+            for (i, (&dark, done)) in dark.iter().zip(done.iter_mut()).enumerate() {
+                if dark == c && *done == 0 {
+                    let line = 32 * k + i;
+                    *done = 1;
+                    st.first[line] = (s + 1 - confirm) as u32;
+                    if line % line_step == 0 {
+                        remaining -= 1;
+                    }
+                }
+            }
+        }
+        if remaining == 0 {
+            return;
+        }
+    }
+}
+
+/// One position of [`first_transitions`]; whether a line not yet done has just confirmed its
+/// dark run. Selects by masks, so that every state is stored and the loop vectorises. Not
+/// inlined: as a function of its own its slices are known not to overlap, which decides
+/// whether the compiler vectorises it.
+#[inline(never)]
+fn advance<T: Luma>(
+    row: &[T],
+    light: &mut [u8],
+    dark: &mut [u8],
+    done: &[u8],
+    threshold: T,
+    c: u8,
+) -> bool {
+    let mut hit = 0u8;
+    for (&p, ((l, d), &done)) in row
+        .iter()
+        .zip(light.iter_mut().zip(dark.iter_mut()).zip(done))
+    {
+        let lit = 0u8.wrapping_sub(u8::from(p >= threshold));
+        let ok = 0u8.wrapping_sub(u8::from(*l >= c));
+        *l = (lit & (*l + 1).min(c)) | (!lit & ok & *l);
+        *d = !lit & ok & d.saturating_add(1);
+        hit |= u8::from(*d == c) & !done;
+    }
+    hit != 0
 }
 
 /// Grey values of a colour or 16-bit image, full scale 65535 (Rec. 601 luma for colour).
@@ -1307,6 +1448,52 @@ mod tests {
                 }
                 sheets
             })
+    }
+
+    /// Random grey runs: most of them long, so that transitions confirm.
+    fn runs_image(runs: &[(u8, u8)], len: usize) -> Vec<u8> {
+        runs.iter()
+            .flat_map(|&(v, n)| std::iter::repeat_n(v, usize::from(n % 12 + 1)))
+            .cycle()
+            .take(len)
+            .collect()
+    }
+
+    proptest! {
+        /// Scanning all columns at once finds, on every line, what the line-by-line scan
+        /// finds, in both directions, 8 and 16 bits, with every confirm and line step.
+        #[test]
+        fn columns_at_once_match_line_by_line(
+            runs in proptest::collection::vec((any::<u8>(), any::<u8>()), 1..300),
+            w in 1usize..40, h in 1usize..40, pad in 0usize..3,
+            threshold in 0u32..300, confirm in 1usize..=8, line_step in 1usize..=4,
+            reversed in proptest::bool::ANY, wide in proptest::bool::ANY,
+        ) {
+            let stride = w + pad;
+            let img = runs_image(&runs, stride * h);
+            let g = ScanGeometry::new(w, h, stride, true, reversed);
+            let mut st = LineStates::default();
+            let (found, expected): (Vec<u32>, Vec<u32>) = if wide {
+                let img: Vec<u16> = img.iter().map(|&p| u16::from(p) * 257).collect();
+                let t = threshold * 257;
+                first_transitions(&img, &g, t, confirm, line_step, &mut st);
+                let by_line = (0..w).map(|line| {
+                    let at = |s: usize| u32::from(img[(g.base(line) + s as isize * g.pos_stride) as usize]);
+                    first_transition(&at, h, t, confirm).map_or(NOT_FOUND, |s| s as u32)
+                });
+                (st.first.clone(), by_line.collect())
+            } else {
+                first_transitions(&img, &g, threshold, confirm, line_step, &mut st);
+                let by_line = (0..w).map(|line| {
+                    let at = |s: usize| u32::from(img[(g.base(line) + s as isize * g.pos_stride) as usize]);
+                    first_transition(&at, h, threshold, confirm).map_or(NOT_FOUND, |s| s as u32)
+                });
+                (st.first.clone(), by_line.collect())
+            };
+            for line in (0..w).step_by(line_step) {
+                prop_assert_eq!(found[line], expected[line], "line {}", line);
+            }
+        }
     }
 
     proptest! {
