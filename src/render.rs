@@ -186,9 +186,8 @@ pub struct Renderer {
     hmask: Vec<u64>,
     /// Horizontal blur of `cov`, valid in `hmask`.
     tmp: Vec<f32>,
-    /// One row of coverage or of fixed-point grey levels.
+    /// One row of blurred coverage.
     row_cov: Vec<f32>,
-    row_level: Vec<i16>,
     kernel: Vec<f32>,
     /// Gaussian noise samples in units of `2^-FRAC_BITS` grey levels, `height` rows of
     /// `width + NOISE_SHIFT`; empty without noise.
@@ -227,7 +226,6 @@ impl Renderer {
             hmask: vec![0; words * height],
             tmp: vec![0.0; width * height],
             row_cov: vec![0.0; width],
-            row_level: vec![0; width],
             kernel,
             noise,
             poly3: Vec::new(),
@@ -303,71 +301,48 @@ impl Renderer {
             self.dirty.copy_from_slice(&self.explicit);
         }
         let (w, words, nb) = (self.width, self.words, self.blocks);
-        let r = self.kernel.len() / 2;
         let noisy = !self.noise.is_empty();
         let slot = w + NOISE_SHIFT;
         for (y, out_row) in out.chunks_exact_mut(w).enumerate() {
             let dirty = &self.dirty[y * words..(y + 1) * words];
             let block_cov = &self.block_cov[y * nb..(y + 1) * nb];
-            // Coverage of the per-pixel blocks of this row.
+            let noise = noisy.then(|| {
+                let bits = rng.next_u32() as usize;
+                let offset = y * slot + (bits >> 1) % NOISE_SHIFT;
+                (&self.noise[offset..offset + w], bits & 1 == 1)
+            });
             for_each_run(dirty, nb, |b0, b1, set| {
-                if !set {
-                    return;
-                }
                 let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
-                let dst = &mut self.row_cov[x0..x1];
-                if blurred {
-                    dst.fill(0.0);
-                    for (k, &kv) in self.kernel.iter().enumerate() {
-                        let yi = (y + k).saturating_sub(r).min(self.height - 1);
-                        let src = &self.tmp[yi * w + x0..yi * w + x1];
-                        for (d, &t) in dst.iter_mut().zip(src) {
-                            *d += kv * t;
+                let out = &mut out_row[x0..x1];
+                if set {
+                    // Blocks with per-pixel values.
+                    let cov = if blurred {
+                        let dst = &mut self.row_cov[x0..x1];
+                        vertical_blur(&self.tmp, w, y, x0, &self.kernel, dst);
+                        &*dst
+                    } else {
+                        &self.cov[y * w + x0..y * w + x1]
+                    };
+                    match noise {
+                        Some((n, negate)) => {
+                            noisy_pixels(cov, light, contrast, &n[x0..x1], negate, out)
                         }
+                        None => grey_pixels(cov, light, contrast, out),
                     }
                 } else {
-                    dst.copy_from_slice(&self.cov[y * w + x0..y * w + x1]);
+                    for_each_value(block_cov, b0, b1, |c0, c1, c| {
+                        let (c0, c1) = (c0 * BLOCK, (c1 * BLOCK).min(w));
+                        let out = &mut out_row[c0..c1];
+                        match noise {
+                            Some((n, negate)) => {
+                                let level = fixed_level(light + contrast * c);
+                                noisy_level(level, &n[c0..c1], negate, out);
+                            }
+                            None => out.fill(grey(light + contrast * c)),
+                        }
+                    });
                 }
             });
-            if noisy {
-                let bits = rng.next_u32() as usize;
-                let (offset, negate) = ((bits >> 1) % NOISE_SHIFT, bits & 1 == 1);
-                let noise = &self.noise[y * slot + offset..y * slot + offset + w];
-                let row_level = &mut self.row_level;
-                let row_cov = &self.row_cov;
-                for_each_run(dirty, nb, |b0, b1, set| {
-                    let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
-                    let (noise, out) = (&noise[x0..x1], &mut out_row[x0..x1]);
-                    if set {
-                        let level = &mut row_level[x0..x1];
-                        for (l, &c) in level.iter_mut().zip(&row_cov[x0..x1]) {
-                            *l = fixed_level(light + contrast * c);
-                        }
-                        add_noise(level, noise, negate, out);
-                    } else {
-                        for_each_value(block_cov, b0, b1, |c0, c1, c| {
-                            let (c0, c1) = (c0 * BLOCK - x0, (c1 * BLOCK).min(w) - x0);
-                            let level = fixed_level(light + contrast * c);
-                            add_noise_to(level, &noise[c0..c1], negate, &mut out[c0..c1]);
-                        });
-                    }
-                });
-            } else {
-                let row_cov = &self.row_cov;
-                for_each_run(dirty, nb, |b0, b1, set| {
-                    let (x0, x1) = (b0 * BLOCK, (b1 * BLOCK).min(w));
-                    if set {
-                        for (o, &c) in out_row[x0..x1].iter_mut().zip(&row_cov[x0..x1]) {
-                            *o = grey(light + contrast * c);
-                        }
-                    } else {
-                        for_each_value(block_cov, b0, b1, |c0, c1, c| {
-                            let (c0, c1) = (c0 * BLOCK, (c1 * BLOCK).min(w));
-                            out_row[c0..c1].fill(grey(light + contrast * c));
-                        });
-                    }
-                });
-            }
         }
         Ok(())
     }
@@ -454,44 +429,48 @@ impl Renderer {
             let cov = &mut self.cov[y * w..(y + 1) * w];
             let touched = &mut self.explicit[y * words..(y + 1) * words];
             let block_cov = &mut self.block_cov[y * nb..(y + 1) * nb];
-            let mut sum = 0.0f32;
-            for (b, bc) in block_cov.iter_mut().enumerate() {
-                if mask_get(touched, b) {
-                    let (x0, x1) = (b * BLOCK, ((b + 1) * BLOCK).min(w));
-                    let (acc, cov) = (&mut acc[x0..x1], &mut cov[x0..x1]);
-                    // The sum changes only at non-zero cells: runs of 8 zeros are filled.
-                    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                    let mut value = sum.abs().min(1.0);
-                    for (a8, c8) in acc.chunks_mut(8).zip(cov.chunks_mut(8)) {
-                        if a8.iter().fold(false, |nz, &a| nz | (a != 0.0)) {
-                            for (a, c) in a8.iter_mut().zip(c8) {
-                                sum += *a;
-                                *a = 0.0;
-                                value = sum.abs().min(1.0);
-                                *c = value;
-                                (lo, hi) = (lo.min(value), hi.max(value));
-                            }
-                        } else {
-                            c8.fill(value);
-                            (lo, hi) = (lo.min(value), hi.max(value));
-                        }
-                    }
-                    let first = cov[0];
-                    // Touched but constant (an image border, where sheets overlap) up to the
-                    // rounding of the sums: one value.
-                    if hi - first <= COVERAGE_TOLERANCE && first - lo <= COVERAGE_TOLERANCE {
-                        *bc = first;
-                        mask_clear(touched, b);
-                    } else {
-                        *bc = f32::NAN;
-                    }
-                } else {
-                    *bc = sum.abs().min(1.0);
-                }
-            }
             // The two cells past the last pixel take the right ends of edges; never summed.
             acc[w..].fill(0.0);
             keep_below(touched, nb);
+            let mut sum = 0.0f32;
+            let mut b = 0;
+            loop {
+                let t = next_with(touched, b, nb, true);
+                block_cov[b..t].fill(sum.abs().min(1.0));
+                if t == nb {
+                    break;
+                }
+                let (x0, x1) = (t * BLOCK, ((t + 1) * BLOCK).min(w));
+                let (acc, cov) = (&mut acc[x0..x1], &mut cov[x0..x1]);
+                // The sum changes only at non-zero cells: runs of 8 zeros are filled.
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                let mut value = sum.abs().min(1.0);
+                for (a8, c8) in acc.chunks_mut(8).zip(cov.chunks_mut(8)) {
+                    // Any bit but the sign: a non-zero cell.
+                    if a8.iter().fold(0, |nz, &a| nz | a.to_bits() << 1) != 0 {
+                        for (a, c) in a8.iter_mut().zip(c8) {
+                            sum += *a;
+                            *a = 0.0;
+                            value = sum.abs().min(1.0);
+                            *c = value;
+                            (lo, hi) = (lo.min(value), hi.max(value));
+                        }
+                    } else {
+                        c8.fill(value);
+                        (lo, hi) = (lo.min(value), hi.max(value));
+                    }
+                }
+                let first = cov[0];
+                // Touched but constant (an image border, where sheets overlap) up to the
+                // rounding of the sums: one value.
+                if hi - first <= COVERAGE_TOLERANCE && first - lo <= COVERAGE_TOLERANCE {
+                    block_cov[t] = first;
+                    mask_clear(touched, t);
+                } else {
+                    block_cov[t] = f32::NAN;
+                }
+                b = t + 1;
+            }
         }
     }
 
@@ -588,6 +567,7 @@ impl Renderer {
 
 /// The horizontal pass of the separable Gaussian blur on pixels `x0..x0 + dst.len()` of
 /// `row`, clamping at the borders; sums in kernel order.
+#[inline(never)]
 fn blur_row(row: &[f32], dst: &mut [f32], x0: usize, kernel: &[f32]) {
     let (w, r) = (row.len(), kernel.len() / 2);
     let x1 = x0 + dst.len();
@@ -623,29 +603,46 @@ fn grey(x: f32) -> u8 {
 
 /// Grey level `x` (`0..=382.5`, up to 255 at 1.5 times exposure) in fixed point with
 /// `FRAC_BITS` fractional bits, rounded to an even value (1/16 grey level), plus one half
-/// for rounding the result of [`add_noise`]. Noise samples are odd, so no sum is a tie.
+/// for rounding the result of [`noisy_level`]. Noise samples are odd, so no sum is a tie.
 fn fixed_level(x: f32) -> i16 {
-    // Through i32: the saturating f32 -> i32 conversion is one instruction.
-    let half_units = (x * (1 << (FRAC_BITS - 1)) as f32 + 0.5) as i32 as i16;
-    2 * half_units + (1 << (FRAC_BITS - 1))
+    // Rounded to the nearest integer by adding 1.5 * 2^23, which leaves it in the low bits
+    // of the mantissa: an add and an integer subtract, where `as` would also test for NaN
+    // and overflow (which cannot occur here) and not vectorise as well.
+    const MAGIC: f32 = 12_582_912.0;
+    let half_units =
+        (x * (1 << (FRAC_BITS - 1)) as f32 + MAGIC).to_bits() as i32 - MAGIC.to_bits() as i32;
+    2 * half_units as i16 + (1 << (FRAC_BITS - 1))
 }
 
-/// `out = clamp(round(level ± noise), 0, 255)` in fixed point; never overflows, since
-/// levels are below 12300 and noise samples within 19201 (see [`noise_table`]).
-fn add_noise(level: &[i16], noise: &[i16], negate: bool, out: &mut [u8]) {
+// The per-pixel loops below are functions of their own, not inlined: so their slices are
+// known not to overlap and they vectorise without run-time checks.
+
+/// `out = clamp(round(light + contrast * cov ± noise), 0, 255)`, see [`noisy_level`].
+#[inline(never)]
+fn noisy_pixels(
+    cov: &[f32],
+    light: f32,
+    contrast: f32,
+    noise: &[i16],
+    negate: bool,
+    out: &mut [u8],
+) {
+    let pixels = out.iter_mut().zip(cov).zip(noise);
     if negate {
-        for ((o, &l), &n) in out.iter_mut().zip(level).zip(noise) {
-            *o = noisy_grey(l.wrapping_sub(n));
+        for ((o, &c), &n) in pixels {
+            *o = noisy_grey(fixed_level(light + contrast * c).wrapping_sub(n));
         }
     } else {
-        for ((o, &l), &n) in out.iter_mut().zip(level).zip(noise) {
-            *o = noisy_grey(l.wrapping_add(n));
+        for ((o, &c), &n) in pixels {
+            *o = noisy_grey(fixed_level(light + contrast * c).wrapping_add(n));
         }
     }
 }
 
-/// [`add_noise`] on a constant level.
-fn add_noise_to(level: i16, noise: &[i16], negate: bool, out: &mut [u8]) {
+/// `out = clamp(round(level ± noise), 0, 255)` in fixed point; never overflows, since
+/// levels are below 12300 and noise samples within 19201 (see [`noise_table`]).
+#[inline(never)]
+fn noisy_level(level: i16, noise: &[i16], negate: bool, out: &mut [u8]) {
     if negate {
         for (o, &n) in out.iter_mut().zip(noise) {
             *o = noisy_grey(level.wrapping_sub(n));
@@ -653,6 +650,29 @@ fn add_noise_to(level: i16, noise: &[i16], negate: bool, out: &mut [u8]) {
     } else {
         for (o, &n) in out.iter_mut().zip(noise) {
             *o = noisy_grey(level.wrapping_add(n));
+        }
+    }
+}
+
+/// `out = grey(light + contrast * cov)`.
+#[inline(never)]
+fn grey_pixels(cov: &[f32], light: f32, contrast: f32, out: &mut [u8]) {
+    for (o, &c) in out.iter_mut().zip(cov) {
+        *o = grey(light + contrast * c);
+    }
+}
+
+/// The vertical pass of the separable blur at row `y`, pixels `x0..x0 + dst.len()`, from
+/// the horizontal pass `tmp` (rows of `w`), clamping at the borders; sums in kernel order.
+#[inline(never)]
+fn vertical_blur(tmp: &[f32], w: usize, y: usize, x0: usize, kernel: &[f32], dst: &mut [f32]) {
+    let (r, h) = (kernel.len() / 2, tmp.len() / w);
+    dst.fill(0.0);
+    for (k, &kv) in kernel.iter().enumerate() {
+        let yi = (y + k).saturating_sub(r).min(h - 1);
+        let src = &tmp[yi * w + x0..yi * w + x0 + dst.len()];
+        for (d, &t) in dst.iter_mut().zip(src) {
+            *d += kv * t;
         }
     }
 }
@@ -1458,13 +1478,14 @@ mod tests {
         let max_noise = 6 * 100 * (1 << FRAC_BITS) + 1;
         for level in [382.5, 0.0] {
             let expected = [255, 0];
-            let l = [fixed_level(level); 2];
             let n = [max_noise as i16, -max_noise as i16];
             let mut out = [0u8; 2];
-            add_noise(&l, &n, false, &mut out);
+            noisy_level(fixed_level(level), &n, false, &mut out);
             assert_eq!(out, expected);
-            add_noise(&l, &n, true, &mut out);
+            noisy_level(fixed_level(level), &n, true, &mut out);
             assert_eq!(out, [expected[1], expected[0]]);
+            noisy_pixels(&[0.0; 2], level, 0.0, &n, false, &mut out);
+            assert_eq!(out, expected);
         }
         assert_eq!(fixed_level(127.45) >> FRAC_BITS, 127);
         assert_eq!(fixed_level(127.55) >> FRAC_BITS, 128);
