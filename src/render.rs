@@ -177,6 +177,8 @@ pub struct Renderer {
     explicit: Vec<u64>,
     /// Coverage of each block, NaN for an explicit block.
     block_cov: Vec<f32>,
+    /// Least and greatest block coverage of each row (NaN with an explicit block).
+    row_range: Vec<[f32; 2]>,
     /// Coverage per pixel, 0..=1, valid in explicit blocks (and, while blurring, in the
     /// constant blocks the blur reads).
     cov: Vec<f32>,
@@ -221,6 +223,7 @@ impl Renderer {
             words,
             explicit: vec![0; words * height],
             block_cov: vec![0.0; blocks * height],
+            row_range: vec![[0.0; 2]; height],
             cov: vec![0.0; width * height],
             dirty: vec![0; words * height],
             hmask: vec![0; words * height],
@@ -434,9 +437,15 @@ impl Renderer {
             keep_below(touched, nb);
             let mut sum = 0.0f32;
             let mut b = 0;
+            let (mut lo_row, mut hi_row) = (f32::INFINITY, f32::NEG_INFINITY);
+            let mut any_explicit = false;
             loop {
                 let t = next_with(touched, b, nb, true);
-                block_cov[b..t].fill(sum.abs().min(1.0));
+                if t > b {
+                    let value = sum.abs().min(1.0);
+                    block_cov[b..t].fill(value);
+                    (lo_row, hi_row) = (lo_row.min(value), hi_row.max(value));
+                }
                 if t == nb {
                     break;
                 }
@@ -465,12 +474,19 @@ impl Renderer {
                 // rounding of the sums: one value.
                 if hi - first <= COVERAGE_TOLERANCE && first - lo <= COVERAGE_TOLERANCE {
                     block_cov[t] = first;
+                    (lo_row, hi_row) = (lo_row.min(first), hi_row.max(first));
                     mask_clear(touched, t);
                 } else {
                     block_cov[t] = f32::NAN;
+                    any_explicit = true;
                 }
                 b = t + 1;
             }
+            self.row_range[y] = if any_explicit {
+                [f32::NAN; 2]
+            } else {
+                [lo_row, hi_row]
+            };
         }
     }
 
@@ -486,14 +502,20 @@ impl Renderer {
             let row = &mut self.hmask[y * words..(y + 1) * words];
             row.copy_from_slice(&self.explicit[y * words..(y + 1) * words]);
             let bc = &self.block_cov[y * nb..(y + 1) * nb];
-            for (i, pair) in bc.windows(2).enumerate() {
-                // False for NaN: explicit blocks are in already.
-                if (pair[0] - pair[1]).abs() > COVERAGE_TOLERANCE {
-                    mask_set(row, i);
-                    mask_set(row, i + 1);
+            // Rows of blocks all within the tolerance (most rows) need no comparisons.
+            let [lo, hi] = self.row_range[y];
+            let flat = hi - lo <= COVERAGE_TOLERANCE;
+            if !flat {
+                for (i, pair) in bc.windows(2).enumerate() {
+                    // False for NaN: explicit blocks are in already.
+                    if (pair[0] - pair[1]).abs() > COVERAGE_TOLERANCE {
+                        mask_set(row, i);
+                        mask_set(row, i + 1);
+                    }
                 }
             }
-            if y + 1 < h {
+            let flat_below = |[l, u]: [f32; 2]| flat && u.max(hi) - l.min(lo) <= COVERAGE_TOLERANCE;
+            if y + 1 < h && !flat_below(self.row_range[y + 1]) {
                 let (a, b) = (
                     &self.block_cov[y * nb..(y + 1) * nb],
                     &self.block_cov[(y + 1) * nb..(y + 2) * nb],
