@@ -581,8 +581,14 @@ fn levels<T: Luma>(data: &[T], stride: usize, w: usize, h: usize) -> (f32, f32) 
     let mut hists = [[0u32; 256]; 4];
     for row in (0..h).step_by(4) {
         let line = &data[row * stride..row * stride + w];
-        for (i, &p) in line.iter().step_by(4).enumerate() {
-            hists[i % 4][p.bin()] += 1;
+        let mut sixteens = line.chunks_exact(16);
+        for c in &mut sixteens {
+            for (hist, &p) in hists.iter_mut().zip([c[0], c[4], c[8], c[12]].iter()) {
+                hist[p.bin()] += 1;
+            }
+        }
+        for &p in sixteens.remainder().iter().step_by(4) {
+            hists[0][p.bin()] += 1;
         }
     }
     let mut hist = [0u32; 256];
