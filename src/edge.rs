@@ -667,9 +667,10 @@ struct LineStates {
 
 const NOT_FOUND: u32 = u32::MAX;
 
-/// Step 3 on every line of `g` at once, for lines next to each other in memory
+/// Step 3 on every `line_step`-th line of `g` at once, for lines next to each other in memory
 /// (`line_stride == 1`): the same state machine as [`first_transition`], run on all lines
-/// position by position, stopping once every `line_step`-th line has its transition.
+/// position by position, stopping once every such line has its transition (the others stay
+/// `NOT_FOUND`).
 fn first_transitions<T: Luma>(
     data: &[T],
     g: &ScanGeometry,
@@ -682,6 +683,11 @@ fn first_transitions<T: Luma>(
     for v in [&mut st.light, &mut st.dark, &mut st.done] {
         v.clear();
         v.resize(n, 0);
+    }
+    // Lines between the scanned ones count as done from the start.
+    st.done.fill(1);
+    for done in st.done.iter_mut().step_by(line_step) {
+        *done = 0;
     }
     st.first.clear();
     st.first.resize(n, NOT_FOUND);
@@ -708,12 +714,9 @@ fn first_transitions<T: Luma>(
             }
             for (i, (&dark, done)) in dark.iter().zip(done.iter_mut()).enumerate() {
                 if dark == c && *done == 0 {
-                    let line = 32 * k + i;
                     *done = 1;
-                    st.first[line] = (s + 1 - confirm) as u32;
-                    if line % line_step == 0 {
-                        remaining -= 1;
-                    }
+                    st.first[32 * k + i] = (s + 1 - confirm) as u32;
+                    remaining -= 1;
                 }
             }
         }
