@@ -122,7 +122,6 @@ const NEAR_PLANE: f64 = 1e-3;
 const MAX_PIECE_PX: f64 = 2.0;
 /// Width of the pixel blocks whose coverage is either one constant or stored per pixel [px].
 const BLOCK: usize = 32;
-const _: () = assert!(BLOCK <= 64, "a block's non-zero cells are a u64 mask");
 /// Coverage values this close are taken as equal: a block whose pixels are within it of its
 /// first pixel has that one value, and blocks within it of their neighbours are not blurred.
 /// It is a rounding error of the f32 sums (where sheets overlap, the coverage is 1 only to a
@@ -153,8 +152,8 @@ const NOISE_SHIFT: usize = 1024;
 ///
 /// # How a frame is computed
 /// Rows are cut into blocks of 32 pixels. Only blocks that a projected polygon edge passes
-/// through get per-pixel coverage; every other block has one coverage value, the prefix sum
-/// at its start (`0` or `1`). Blur is computed only for blocks within the kernel radius of a
+/// through get per-pixel prefix sums, and keep them where they are not constant; every other
+/// block has one coverage value (`0` or `1`), and its pixels one grey level before noise. Blur is computed only for blocks within the kernel radius of a
 /// change of coverage: a normalised kernel leaves a constant neighbourhood unchanged. The
 /// noise of a frame comes from a table of seeded Gaussian samples built once in
 /// [`Renderer::new`]: row `v` of frame `n` reads the table's row `v` at an offset and with a
