@@ -97,7 +97,7 @@ impl Recorder {
     /// Starts recording `topics` into a new bag directory `dir`.
     pub fn start(dir: &Path, topics: &[CellTopic]) -> Result<Self> {
         let options = BagWriterOptions {
-            compression: ChunkCompression::Zstd,
+            compression: ChunkCompression::None,
             ..Default::default()
         };
         let mut writer = BagWriter::create(dir, options)

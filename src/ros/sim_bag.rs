@@ -41,14 +41,15 @@ fn ns(t: f64) -> u64 {
 }
 
 impl<'a> SimBag<'a> {
-    /// A bag in `dir` (which must not exist yet), with zstd-compressed chunks.
+    /// A bag in `dir` (which must not exist yet). Chunks are not compressed: the camera noise
+    /// makes images incompressible, and compressing would cost more time than writing.
     pub fn create(
         dir: &Path,
         setup: SimBagSetup,
         inner: &'a mut dyn SimObserver,
     ) -> Result<Self, BagError> {
         let options = BagWriterOptions {
-            compression: ChunkCompression::Zstd,
+            compression: ChunkCompression::None,
             ..Default::default()
         };
         let mut writer = BagWriter::create(dir, options)?;
