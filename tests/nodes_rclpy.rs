@@ -1,0 +1,400 @@
+//! The nodes as separate processes on DDS, with real ROS 2 Jazzy (rclpy on Fast DDS, from the
+//! venv of `scripts/setup-python.sh`) on the other side, doing what a user does with
+//! `ros2 topic pub/echo`, `ros2 param` and `ros2 node list` (`tests/python/cell_peer.py`).
+//! Every test has its own ROS_DOMAIN_ID and stays on the loopback interface; they run one at a
+//! time so that timing on a 2-core machine stays sane.
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use edge_servo::cell::{source_share_dir, CellConfig};
+use serde_json::Value;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn binary(node: &str) -> &'static str {
+    match node {
+        "sim_joint_state" => env!("CARGO_BIN_EXE_sim_joint_state"),
+        "sim_camera" => env!("CARGO_BIN_EXE_sim_camera"),
+        "edge_extractor" => env!("CARGO_BIN_EXE_edge_extractor"),
+        "impedance_trajectory" => env!("CARGO_BIN_EXE_impedance_trajectory"),
+        "joint_feedforward" => env!("CARGO_BIN_EXE_joint_feedforward"),
+        other => panic!("no node {other}"),
+    }
+}
+
+/// Node processes that are stopped with SIGINT (then killed) when dropped.
+struct Cell {
+    domain: u16,
+    children: Vec<(String, Child)>,
+}
+
+impl Cell {
+    fn new(domain: u16) -> Self {
+        Cell {
+            domain,
+            children: Vec::new(),
+        }
+    }
+
+    fn start(&mut self, node: &str, args: &[&str]) -> &mut Self {
+        let mut cmd = Command::new(binary(node));
+        if !args.is_empty() {
+            cmd.arg("--ros-args").args(args);
+        }
+        let child = cmd
+            .env("ROS_DOMAIN_ID", self.domain.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {node}: {e}"));
+        self.children.push((node.into(), child));
+        self
+    }
+
+    /// Stops every node with SIGINT; their exit codes (None: had to be killed).
+    fn stop(&mut self) -> Vec<(String, Option<i32>)> {
+        for (_, c) in &self.children {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGINT) };
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut out = Vec::new();
+        for (name, mut c) in self.children.drain(..) {
+            let code = loop {
+                match c.try_wait() {
+                    Ok(Some(s)) => break s.code(),
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(20))
+                    }
+                    _ => {
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        break None;
+                    }
+                }
+            };
+            out.push((name, code));
+        }
+        out
+    }
+}
+
+impl Drop for Cell {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Runs the rclpy peer; its JSON answer.
+fn peer(domain: u16, args: &[&str]) -> Value {
+    let out = Command::new(format!("{ROOT}/scripts/venv-python"))
+        .arg(format!("{ROOT}/tests/python/cell_peer.py"))
+        .args(args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .output()
+        .expect("scripts/venv-python runs (scripts/setup-python.sh makes the venv)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "peer {args:?} failed:\n{stdout}\n{stderr}"
+    );
+    let line = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("peer output {line:?}: {e}\n{stderr}"))
+}
+
+fn start_joints() -> String {
+    let cell = CellConfig::from_share_dir(source_share_dir()).unwrap();
+    serde_json::to_string(&cell.start.as_slice()).unwrap()
+}
+
+fn diag<'a>(seen: &'a Value, node: &str) -> &'a Value {
+    &seen["diagnostics"][node]
+}
+
+fn count(v: &Value, key: &str) -> u64 {
+    v["values"][key]
+        .as_str()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn rclpy_sees_every_node_its_joint_states_and_diagnostics() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = 141;
+    let mut cell = Cell::new(domain);
+    for node in [
+        "sim_joint_state",
+        "sim_camera",
+        "edge_extractor",
+        "impedance_trajectory",
+        "joint_feedforward",
+    ] {
+        cell.start(node, &[]);
+    }
+    let names = "sim_joint_state,sim_camera,edge_extractor,impedance_trajectory,joint_feedforward";
+    let seen = peer(domain, &["watch", "--seconds", "15", "--nodes", names]);
+    for node in names.split(',') {
+        assert!(
+            seen["nodes"].as_array().unwrap().iter().any(|n| n == node),
+            "{node} not in the graph: {seen}"
+        );
+        assert!(
+            diag(&seen, node).is_object(),
+            "no diagnostics from {node}: {seen}"
+        );
+    }
+    assert!(seen["joint_states"].as_u64().unwrap() > 50, "{seen}");
+    assert_eq!(
+        seen["joint_names"],
+        serde_json::json!(["joint_a1", "joint_a2", "joint_a3", "joint_a4", "joint_a5", "joint_a6"])
+    );
+    assert_eq!(seen["stamps_increase"], true);
+    // Every node leaves cleanly on SIGINT.
+    for (node, code) in cell.stop() {
+        assert_eq!(code, Some(0), "{node} did not exit cleanly");
+    }
+}
+
+#[test]
+fn rclpy_feeds_images_and_joint_states_and_echoes_trajectories_and_commands() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = 142;
+    let mut cell = Cell::new(domain);
+    cell.start("edge_extractor", &[])
+        .start("impedance_trajectory", &[])
+        .start("joint_feedforward", &[]);
+    let joints = start_joints();
+    let seen = peer(domain, &["feed", "--joints", &joints, "--seconds", "6"]);
+    assert!(seen["trajectories"].as_u64().unwrap() > 100, "{seen}");
+    assert!(
+        seen["trajectory_points"].as_u64().unwrap() >= 16,
+        "at least n_d + 1 points: {seen}"
+    );
+    assert_eq!(seen["trajectory_joint_names"][0], "joint_a1");
+    assert!(seen["commands"].as_u64().unwrap() > 100, "{seen}");
+    let command = seen["command"].as_array().unwrap();
+    assert_eq!(command.len(), 6);
+    assert!(command
+        .iter()
+        .all(|v| v.as_f64().is_some_and(f64::is_finite)));
+    let extractor = diag(&seen, "edge_extractor");
+    assert!(count(extractor, "observations_valid") > 20, "{extractor}");
+    let trajectory = diag(&seen, "impedance_trajectory");
+    assert!(count(trajectory, "observations") > 20, "{trajectory}");
+}
+
+#[test]
+fn rclpy_lists_gets_and_sets_parameters_and_gets_refusals_with_reasons() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = 143;
+    let mut cell = Cell::new(domain);
+    cell.start("impedance_trajectory", &["-p", "method:=impedance"]);
+    let seen = peer(
+        domain,
+        &[
+            "params",
+            "--node",
+            "/impedance_trajectory",
+            "--set",
+            "D=[0.2, 0.0, 0.0]",
+            "--set",
+            "M=[0.01, 0.0, 0.0]",
+            "--set",
+            "D=[-1.0, 0.0, 0.0]",
+            "--set",
+            "method=\"fast\"",
+            "--set",
+            "n_i=40",
+        ],
+    );
+    let names: Vec<&str> = seen["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for want in [
+        "method",
+        "E",
+        "D",
+        "M",
+        "s_r",
+        "n_i",
+        "n_d",
+        "cycle_time",
+        "use_sim_time",
+    ] {
+        assert!(names.contains(&want), "{want} not listed: {names:?}");
+    }
+    // -p reached the node, the file's values the rest.
+    assert_eq!(seen["values"]["method"], "impedance");
+    assert_eq!(seen["values"]["D"], serde_json::json!([0.06, 0.0, 0.0]));
+    let sets = seen["sets"].as_array().unwrap();
+    assert_eq!(sets[0]["successful"], true, "{seen}");
+    assert_eq!(sets[1]["successful"], true, "{seen}");
+    assert_eq!(sets[2]["successful"], false);
+    assert!(
+        sets[2]["reason"].as_str().unwrap().contains("D[0]"),
+        "{seen}"
+    );
+    assert_eq!(sets[3]["successful"], false);
+    assert!(
+        sets[3]["reason"].as_str().unwrap().contains("fast"),
+        "{seen}"
+    );
+    assert_eq!(sets[4]["successful"], false);
+    assert!(
+        sets[4]["reason"].as_str().unwrap().contains("start-up"),
+        "{seen}"
+    );
+    // The refused values changed nothing.
+    assert_eq!(seen["after"]["D"], serde_json::json!([0.2, 0.0, 0.0]));
+    assert_eq!(seen["after"]["n_i"], 25);
+}
+
+#[test]
+fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let joints = start_joints();
+    // Joint states stop: joint_feedforward stops commanding.
+    {
+        let domain = 144;
+        let mut cell = Cell::new(domain);
+        cell.start("edge_extractor", &[])
+            .start("impedance_trajectory", &[])
+            .start("joint_feedforward", &[]);
+        let seen = peer(
+            domain,
+            &[
+                "feed",
+                "--joints",
+                &joints,
+                "--seconds",
+                "7",
+                "--stop-joints-after",
+                "4",
+            ],
+        );
+        assert!(seen["commands"].as_u64().unwrap() > 50, "{seen}");
+        assert!(
+            seen["commands_after_joint_states_stopped"]
+                .as_u64()
+                .unwrap()
+                <= 3,
+            "{seen}"
+        );
+        let ff = diag(&seen, "joint_feedforward");
+        assert_eq!(ff["level"], 2, "{ff}");
+        assert!(
+            ff["message"]
+                .as_str()
+                .unwrap()
+                .contains("joint states stopped"),
+            "{ff}"
+        );
+    }
+    // Images stop: the trajectory goes on to the end of the horizon, then stops.
+    {
+        let domain = 145;
+        let mut cell = Cell::new(domain);
+        cell.start("edge_extractor", &[])
+            .start("impedance_trajectory", &["-p", "start_delay:=0.0"]);
+        let seen = peer(
+            domain,
+            &[
+                "feed",
+                "--joints",
+                &joints,
+                "--seconds",
+                "8",
+                "--stop-images-after",
+                "4",
+            ],
+        );
+        let it = diag(&seen, "impedance_trajectory");
+        let mode = it["values"]["mode"].as_str().unwrap();
+        assert!(mode == "Stopping" || mode == "Stopped", "{it}");
+        assert_eq!(it["level"], 2, "{it}");
+        assert!(count(it, "stops") >= 1, "{it}");
+    }
+    // Malformed messages are dropped and counted.
+    {
+        let domain = 146;
+        let mut cell = Cell::new(domain);
+        cell.start("edge_extractor", &[])
+            .start("impedance_trajectory", &[]);
+        let names = r#"["a1", "a2", "a3", "a4", "a5", "a6"]"#;
+        let seen = peer(
+            domain,
+            &[
+                "feed",
+                "--joints",
+                &joints,
+                "--names",
+                names,
+                "--seconds",
+                "5",
+                "--images",
+                "yuv422",
+            ],
+        );
+        let ex = diag(&seen, "edge_extractor");
+        assert!(count(ex, "joint_states_dropped") > 50, "{ex}");
+        assert!(count(ex, "observations_invalid") > 10, "{ex}");
+        assert_eq!(count(ex, "observations_valid"), 0, "{ex}");
+        let it = diag(&seen, "impedance_trajectory");
+        assert!(count(it, "joint_states_dropped") > 50, "{it}");
+        assert!(count(it, "observations_invalid") > 10, "{it}");
+    }
+}
+
+#[test]
+fn nodes_start_in_any_order_and_keep_working_when_a_peer_leaves_and_comes_back() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = 147;
+    let joints = start_joints();
+    let mut cell = Cell::new(domain);
+    // Downstream first, upstream last.
+    cell.start("joint_feedforward", &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    cell.start("impedance_trajectory", &[]);
+    std::thread::sleep(Duration::from_millis(500));
+    cell.start("edge_extractor", &[]);
+    for round in 0..2 {
+        let seen = peer(domain, &["feed", "--joints", &joints, "--seconds", "4"]);
+        assert!(
+            seen["commands"].as_u64().unwrap() > 50,
+            "round {round}: {seen}"
+        );
+    }
+}
+
+#[test]
+fn use_sim_time_follows_clock() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = 148;
+    let mut cell = Cell::new(domain);
+    cell.start("sim_joint_state", &["-p", "use_sim_time:=true"]);
+    let seen = peer(domain, &["clock", "--start", "1000", "--seconds", "5"]);
+    let stamps: Vec<f64> = seen["stamps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert!(stamps.len() >= 10, "{seen}");
+    for t in stamps {
+        assert!(
+            (1000.0..1010.0).contains(&t),
+            "joint state stamped {t}, not in /clock time"
+        );
+    }
+}
