@@ -21,6 +21,7 @@ use edge_servo::ros::msg::{
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
 use edge_servo::ros::topics;
+use edge_servo::ros::trace::Trace;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
@@ -66,6 +67,7 @@ fn run() -> Result<()> {
     let mut n = Counters::default();
     let mut latency = Window::new(1000);
     let mut next_diag = Instant::now();
+    let mut trace = Trace::from_env("edge_extractor");
 
     futures::executor::block_on(async {
         let mut image_stream = Box::pin(images.async_stream());
@@ -76,6 +78,7 @@ fn run() -> Result<()> {
             select! {
                 r = image_stream.next() => {
                     if let Some(Ok((img, _))) = r {
+                        trace.event("image", img.header.stamp.to_nanos(), 0);
                         n.images += 1;
                         waiting.push_back((img, Instant::now()));
                         while waiting.len() > 4 {

@@ -179,6 +179,14 @@ struct LaunchArgs {
     /// Do not run `simulate` for comparison.
     #[arg(long)]
     no_compare: bool,
+    /// Trace the nodes' timing and report the latency from an image's arrival to the command
+    /// that used it, the jitter of the command period and each node's CPU use.
+    #[arg(long)]
+    trace: bool,
+    /// Run the nodes under SCHED_FIFO at this priority (1..=99; needs CAP_SYS_NICE), as a
+    /// production cell would.
+    #[arg(long, value_name = "PRIORITY")]
+    realtime: Option<i32>,
 }
 
 #[derive(Args)]
@@ -266,7 +274,12 @@ fn launch(args: LaunchArgs) -> Result<()> {
         overrides: Default::default(),
         run_time,
         startup_timeout: 20.0,
+        trace: args.trace,
+        realtime: args.realtime,
     };
+    if args.trace {
+        let _ = std::fs::remove_dir_all(out.join("trace"));
+    }
     let domain = std::env::var("ROS_DOMAIN_ID").unwrap_or_else(|_| "0".into());
     println!(
         "launching the cell on ROS_DOMAIN_ID {domain}: {} ({} passes, {:.1} s); logs in {}",
@@ -339,6 +352,35 @@ fn launch(args: LaunchArgs) -> Result<()> {
             run.bag.display(),
             metrics_file.display()
         );
+    }
+    if args.trace {
+        let report = edge_servo::ros::trace::analyse(
+            &out.join("trace"),
+            setup.trajectory.trajectory.filter.cycle_time,
+        )?;
+        let ms = |w: &edge_servo::ros::timing::Window, p: f64| {
+            w.percentile(p)
+                .map_or("-".into(), |v| format!("{:.2} ms", v * 1e3))
+        };
+        println!(
+            "  latency, image arrival at edge_extractor to its first command leaving joint_feedforward ({} images): median {}, p99 {}",
+            report.latency.count(),
+            ms(&report.latency, 50.0),
+            ms(&report.latency, 99.0)
+        );
+        println!(
+            "  command period deviation from {:.0} ms ({} periods): median {}, p99 {}",
+            setup.trajectory.trajectory.filter.cycle_time * 1e3,
+            report.period_deviation.count(),
+            ms(&report.period_deviation, 50.0),
+            ms(&report.period_deviation, 99.0)
+        );
+        let cpu: Vec<String> = run
+            .cpu
+            .iter()
+            .map(|(n, c)| format!("{n} {c:.1} %"))
+            .collect();
+        println!("  CPU use (% of one core): {}", cpu.join(", "));
     }
     if !args.no_compare {
         let sim = sim::run(&setup, &share, &mut sim::NoObserver)?;

@@ -21,6 +21,7 @@ use edge_servo::ros::msg::{
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
 use edge_servo::ros::topics;
+use edge_servo::ros::trace::Trace;
 use edge_servo::trajectory::{CycleOutput, Mode, TrajectoryGenerator};
 use futures::{select, StreamExt};
 use nalgebra::Point3;
@@ -71,6 +72,7 @@ fn run() -> Result<()> {
     let mut before: Option<(TrajectoryGenerator, Time)> = None;
     let mut last_stamp: Option<f64> = None;
     let mut newest_observation = f64::NEG_INFINITY;
+    let mut newest_observation_ns = 0i64;
     let mut observed_at: Option<Instant> = None;
     let mut n = Counters::default();
     let mut compute = Window::new(1000);
@@ -80,7 +82,8 @@ fn run() -> Result<()> {
     let t0 = config.trajectory.filter.cycle_time;
     let extra_steps = 4;
 
-    let publish = |out: &CycleOutput, stamp: Time, g: &TrajectoryGenerator| {
+    let trace = std::cell::RefCell::new(Trace::from_env("impedance_trajectory"));
+    let publish = |out: &CycleOutput, stamp: Time, g: &TrajectoryGenerator, used: i64| {
         if out.joints.is_empty() {
             return;
         }
@@ -89,6 +92,9 @@ fn run() -> Result<()> {
             frame_id: base.clone(),
         };
         let _ = trajectories.publish(order.to_trajectory(stamp, &out.joints, t0));
+        trace
+            .borrow_mut()
+            .event("trajectory", stamp.to_nanos(), used);
         let orientation = g.reference().orientation();
         let _ = sensed_paths.publish(path(
             header.clone(),
@@ -128,7 +134,7 @@ fn run() -> Result<()> {
                     let out = generator.update();
                     compute.push(started.elapsed().as_secs_f64());
                     n.cycles += 1;
-                    publish(&out, msg.header.stamp, &generator);
+                    publish(&out, msg.header.stamp, &generator, newest_observation_ns);
                     if let Some((i, e)) = &out.ik_error {
                         n.last_reason = format!("IK failed at point {i} of the horizon: {e}");
                     }
@@ -146,6 +152,7 @@ fn run() -> Result<()> {
                         continue;
                     }
                     newest_observation = exposure;
+                    newest_observation_ns = obs.header.stamp.to_nanos();
                     n.observations += 1;
                     observed_at = Some(Instant::now());
                     points.clear();
@@ -172,7 +179,7 @@ fn run() -> Result<()> {
                         let out = g.update();
                         compute.push(started.elapsed().as_secs_f64());
                         n.replans += 1;
-                        publish(&out, stamp, &g);
+                        publish(&out, stamp, &g, newest_observation_ns);
                     }
                     generator = g;
                 }

@@ -17,6 +17,7 @@ use edge_servo::ros::msg::{DiagnosticStatus, Float64MultiArray, JointState, Join
 use edge_servo::ros::node::{reliable_qos, RosNode};
 use edge_servo::ros::timing::PeriodStats;
 use edge_servo::ros::topics;
+use edge_servo::ros::trace::Trace;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
@@ -58,6 +59,7 @@ fn run() -> Result<()> {
     let mut last_reason = String::new();
     let mut period = PeriodStats::new(cycle, 2000);
     let mut next_diag = Instant::now();
+    let mut trace = Trace::from_env("joint_feedforward");
 
     futures::executor::block_on(async {
         let mut trajectory_stream = Box::pin(trajectories.async_stream());
@@ -103,6 +105,7 @@ fn run() -> Result<()> {
                         let q = feedforward.command(&points[0], &points[1..]);
                         let _ = commands.publish(command_message(&q));
                     }
+                    trace.event("command", msg.header.stamp.to_nanos(), 0);
                     sent += 1;
                     // A replan re-sends the command of the same cycle: count periods once.
                     if last_stamp != Some(msg.header.stamp) {

@@ -50,6 +50,10 @@ pub struct LaunchOptions {
     pub run_time: f64,
     /// Longest wait for the first joint state [s].
     pub startup_timeout: f64,
+    /// Write timing traces of the nodes into `out/trace` (see [`crate::ros::trace`]).
+    pub trace: bool,
+    /// Run the nodes under SCHED_FIFO at this priority.
+    pub realtime: Option<i32>,
 }
 
 /// What a launch did.
@@ -59,7 +63,21 @@ pub struct LaunchRun {
     pub messages: u64,
     /// Each node's exit status (None: had to be killed).
     pub exits: Vec<(String, Option<i32>)>,
+    /// Each node's CPU use over its life [% of one core].
+    pub cpu: Vec<(String, f64)>,
     pub interrupted: bool,
+}
+
+/// CPU time a process used so far [s] (utime + stime of /proc/<pid>/stat).
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name in parentheses: state is field 3, utime 14, stime 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some(ticks / hz.max(1.0))
 }
 
 fn spawn(opts: &LaunchOptions, node: &str) -> Result<Child> {
@@ -74,6 +92,12 @@ fn spawn(opts: &LaunchOptions, node: &str) -> Result<Child> {
     std::fs::create_dir_all(&logs)?;
     let log = File::create(logs.join(format!("{node}.log")))?;
     let mut cmd = Command::new(&exe);
+    if opts.trace {
+        cmd.env("EDGE_SERVO_TRACE_DIR", opts.out.join("trace"));
+    }
+    if let Some(p) = opts.realtime {
+        cmd.env("EDGE_SERVO_RT_PRIORITY", p.to_string());
+    }
     cmd.arg("--ros-args");
     for f in &opts.param_files {
         cmd.arg("--params-file").arg(f);
@@ -173,7 +197,18 @@ pub fn run(
             None => {}
         }
     }
-    // Stop the nodes, give them time to leave the graph, then the recorder.
+    // CPU use so far, then stop the nodes, give them time to leave the graph, then the
+    // recorder.
+    let alive = started.elapsed().as_secs_f64();
+    let cpu = children
+        .iter()
+        .map(|(n, c)| {
+            (
+                n.clone(),
+                cpu_seconds(c.id()).map_or(f64::NAN, |s| 100.0 * s / alive),
+            )
+        })
+        .collect();
     for (_, c) in &children {
         signal(c, libc::SIGINT);
     }
@@ -201,6 +236,7 @@ pub fn run(
         bag,
         messages,
         exits,
+        cpu,
         interrupted,
     })
 }

@@ -16,6 +16,7 @@ pub mod recorder;
 pub mod sim_bag;
 pub mod timing;
 pub mod topics;
+pub mod trace;
 
 pub use cdr::CdrError;
 pub use interfaces::{msg_text, RosMessage};

@@ -107,6 +107,33 @@ fn block_term_signals() -> libc::sigset_t {
     }
 }
 
+/// With `EDGE_SERVO_RT_PRIORITY=N` (1..=99) the process runs under SCHED_FIFO at priority N,
+/// as the control loop of a robot cell should (it needs CAP_SYS_NICE or root). Call it before
+/// any thread starts: threads inherit the policy.
+pub fn realtime_from_env() -> Result<Option<i32>> {
+    let Ok(text) = std::env::var("EDGE_SERVO_RT_PRIORITY") else {
+        return Ok(None);
+    };
+    let priority: i32 = text
+        .trim()
+        .parse()
+        .ok()
+        .filter(|p| (1..=99).contains(p))
+        .ok_or_else(|| anyhow!("EDGE_SERVO_RT_PRIORITY = '{text}' must be a number in 1..=99"))?;
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: sched_setscheduler on this process with a valid parameter struct.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc != 0 {
+        return Err(anyhow!(
+            "EDGE_SERVO_RT_PRIORITY = {priority}: SCHED_FIFO refused ({}); it needs CAP_SYS_NICE",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(Some(priority))
+}
+
 /// Blocks SIGINT and SIGTERM in this thread (and the threads it starts later, DDS's among them)
 /// and takes them on a thread of their own, which clears the returned flag. Call it before any
 /// other thread starts: RustDDS's threads must never see the signals (its poll loop dies on
@@ -178,6 +205,8 @@ impl<C: NodeConfig> RosNode<C> {
 
     /// As [`Self::init`], with the arguments given.
     pub fn init_from(default_name: &str, argv: &[String]) -> Result<Self> {
+        // Before any thread starts, so that every thread of the node inherits it.
+        let realtime = realtime_from_env()?;
         let running = stop_on_signals()?;
         let args = args::parse(argv)?;
         let share = cell::find_share_dir();
@@ -306,13 +335,14 @@ impl<C: NodeConfig> RosNode<C> {
         this.diagnostics =
             Some(this.publisher::<DiagnosticArray>("/diagnostics", &reliable_qos(10))?);
         this.info(&format!(
-            "started (domain {}, {}, parameters from {})",
+            "started (domain {}, {}{}, parameters from {})",
             domain_id().unwrap_or(0),
             if localhost_only() {
                 "localhost only"
             } else {
                 "all interfaces"
             },
+            realtime.map_or(String::new(), |p| format!(", SCHED_FIFO priority {p}")),
             paths
                 .iter()
                 .map(|p| p.display().to_string())
