@@ -57,6 +57,22 @@ fn every_file_in_params_loads_for_its_node() {
                 JointFeedforward::new(&c.gains, &cell.model.joint_names()).unwrap();
                 assert_eq!(c.gains.n_d, 15);
             }
+            "rsi_4ms" => {
+                // Added after the package's files, for every node.
+                let files = [share.join("params/rsi_4ms.yaml")];
+                let r: SimJointStateConfig =
+                    config::load(&share, "sim_joint_state", &files, &[]).unwrap();
+                assert_eq!(r.robot.cycle_time, 0.004);
+                let t: ImpedanceTrajectoryConfig =
+                    config::load(&share, "impedance_trajectory", &files, &[]).unwrap();
+                t.trajectory.validate().unwrap();
+                assert_eq!((t.trajectory.filter.n_d, t.trajectory.filter.n_i), (45, 75));
+                let f: JointFeedforwardConfig =
+                    config::load(&share, "joint_feedforward", &files, &[]).unwrap();
+                let cell = CellConfig::from_params(&f.cell, &share).unwrap();
+                JointFeedforward::new(&f.gains, &cell.model.joint_names()).unwrap();
+                assert_eq!((f.gains.n_d, f.cycle_time), (45, 0.004));
+            }
             other => panic!("params/{other}.yaml is not covered by this test"),
         }
         seen.push(node);
