@@ -180,11 +180,13 @@ pub struct Candidate {
     pub limit_hits: u64,
 }
 
-/// The desired path for one (D, M) of the modified method with the true edge as sensed path
-/// (an ideal camera seeing the same horizon), without robot: the quick inner loop of `tune`.
+/// The desired path for one (D, M) of the modified method with `edge` (x of the edge at a y, the
+/// layout's true edge or one observed in a bag) as sensed path (an ideal camera seeing the same
+/// horizon), without robot: the quick inner loop of `tune`. Distances are to the same edge.
 pub fn evaluate_desired_path(
     setup: &SimulationSetup,
     share: &std::path::Path,
+    edge: &dyn Fn(f64) -> Option<f64>,
     d: f64,
     m: f64,
 ) -> Result<Candidate, SimError> {
@@ -196,17 +198,16 @@ pub fn evaluate_desired_path(
     let mut g = TrajectoryGenerator::new(&params, &cell)?;
     let t0 = params.filter.cycle_time;
     let duration = params.start_delay + setup.passes as f64 * cell.reference.pass_duration();
-    let edge = setup.layout.edge();
     let (mut sum, mut count) = (0.0, 0usize);
     let mut filtered: Vec<f64> = Vec::new();
     for _ in 0..(duration / t0).ceil() as usize {
         let (first, positions) = g.sample_steps(4);
-        let seen: Vec<Option<f64>> = positions.iter().map(|p| edge.x_at(p.y)).collect();
+        let seen: Vec<Option<f64>> = positions.iter().map(|p| edge(p.y)).collect();
         g.observe(first, &seen);
         let out = g.update();
         filtered.push(out.filtered.x);
         if let (Some(p), true) = (out.positions.first(), out.tau >= 0.3) {
-            if let Some(e) = edge.x_at(p.y) {
+            if let Some(e) = edge(p.y) {
                 sum += (p.x - e).abs();
                 count += 1;
             }
@@ -228,6 +229,73 @@ pub fn evaluate_desired_path(
         peak_accel_x_mps2: peak,
         limit_hits: g.counters().accel_limit_hits,
     })
+}
+
+/// The edge as a bag's observations saw it: every valid `/edge_servo/edge` point, the median x in
+/// each 1 mm of y, linear in between; `None` in gaps of more than 4 mm or outside.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObservedEdge {
+    ys: Vec<f64>,
+    xs: Vec<f64>,
+}
+
+impl ObservedEdge {
+    /// From (x, y) points of the edge on the work plane.
+    pub fn from_points(points: impl IntoIterator<Item = (f64, f64)>) -> Self {
+        let mut bins: std::collections::BTreeMap<i64, Vec<f64>> = Default::default();
+        for (x, y) in points {
+            if x.is_finite() && y.is_finite() {
+                bins.entry((y * 1000.0).round() as i64).or_default().push(x);
+            }
+        }
+        let (mut ys, mut xs) = (Vec::new(), Vec::new());
+        for (bin, mut v) in bins {
+            v.sort_by(f64::total_cmp);
+            ys.push(bin as f64 / 1000.0);
+            xs.push(v[v.len() / 2]);
+        }
+        ObservedEdge { ys, xs }
+    }
+
+    /// Number of 1 mm bins seen.
+    pub fn len(&self) -> usize {
+        self.ys.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ys.is_empty()
+    }
+
+    /// Edge x at `y`.
+    pub fn x_at(&self, y: f64) -> Option<f64> {
+        let i = self.ys.partition_point(|v| *v < y);
+        if i < self.ys.len() && (self.ys[i] - y).abs() < 1e-9 {
+            return Some(self.xs[i]);
+        }
+        let (a, b) = (i.checked_sub(1)?, i);
+        let (ya, yb) = (self.ys[a], *self.ys.get(b)?);
+        if yb - ya > 0.004 {
+            return None;
+        }
+        Some(self.xs[a] + (y - ya) / (yb - ya) * (self.xs[b] - self.xs[a]))
+    }
+
+    /// The edge seen in a bag's `/edge_servo/edge`.
+    pub fn from_bag(dir: &std::path::Path) -> Result<Self, crate::bag::BagError> {
+        use crate::ros::msg::EdgeObservation;
+        let reader = crate::bag::BagReader::open(dir)?;
+        let mut points = Vec::new();
+        for m in reader.messages() {
+            let m = m?;
+            if m.topic.name == crate::ros::topics::EDGE {
+                let obs: EdgeObservation = m.decode()?;
+                if obs.valid {
+                    points.extend(obs.points.iter().map(|p| (p.x, p.y)));
+                }
+            }
+        }
+        Ok(Self::from_points(points))
+    }
 }
 
 /// Candidates no other one beats in both mean distance and peak acceleration, by acceleration.
@@ -260,6 +328,21 @@ mod tests {
             peak_accel_x_mps2: acc,
             limit_hits: 0,
         }
+    }
+
+    #[test]
+    fn an_observed_edge_is_the_median_per_millimetre() {
+        let pts = (0..300).map(|i| {
+            let y = -0.1 + i as f64 * 0.0005;
+            let noise = if i % 7 == 0 { 0.01 } else { 0.0 };
+            (0.65 + 0.1 * y + noise, y)
+        });
+        let e = ObservedEdge::from_points(pts);
+        assert!((e.x_at(0.0).unwrap() - 0.65).abs() < 1e-6);
+        assert!((e.x_at(0.0203).unwrap() - (0.65 + 0.00203)).abs() < 1e-4);
+        assert!(e.x_at(0.2).is_none());
+        let gap = ObservedEdge::from_points([(0.6, 0.0), (0.6, 0.01)]);
+        assert!(gap.x_at(0.005).is_none());
     }
 
     #[test]

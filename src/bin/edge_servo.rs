@@ -193,6 +193,9 @@ struct LaunchArgs {
 struct TuneArgs {
     #[command(flatten)]
     sim: SimulateArgs,
+    /// Tune on the edge seen in a recorded bag (its /edge_servo/edge) instead of the layout.
+    #[arg(long, value_name = "DIR")]
+    bag: Option<PathBuf>,
     /// Parallel verification runs (default: the number of cores).
     #[arg(long)]
     jobs: Option<usize>,
@@ -241,9 +244,7 @@ fn launch(args: LaunchArgs) -> Result<()> {
     // Before any thread starts: the signals go to one thread, never to DDS's.
     let running = edge_servo::ros::node::stop_on_signals()?;
     let mut sim_args = args.sim.clone();
-    if sim_args.out == std::path::Path::new("out/simulate") {
-        sim_args.out = PathBuf::from("out/launch");
-    }
+    sim_args.out = out_dir(&args.sim, "launch");
     let setup = simulation_setup(&sim_args)?;
     let share = sim_args.params.share();
     let out = &sim_args.out;
@@ -401,7 +402,8 @@ fn jobs(requested: Option<usize>) -> usize {
     requested.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
-fn sweep_cmd(args: SweepArgs) -> Result<()> {
+fn sweep_cmd(mut args: SweepArgs) -> Result<()> {
+    args.sim.out = out_dir(&args.sim, "sweep");
     let setup = simulation_setup(&args.sim)?;
     let share = args.sim.params.share();
     let variants = match args.grid.as_str() {
@@ -445,10 +447,44 @@ fn sweep_cmd(args: SweepArgs) -> Result<()> {
     Ok(())
 }
 
-fn tune(args: TuneArgs) -> Result<()> {
+/// The output directory of a subcommand: `--out`, or `out/<name>` when it was left at the
+/// default.
+fn out_dir(args: &SimulateArgs, name: &str) -> PathBuf {
+    if args.out == std::path::Path::new("out/simulate") {
+        PathBuf::from("out").join(name)
+    } else {
+        args.out.clone()
+    }
+}
+
+fn tune(mut args: TuneArgs) -> Result<()> {
+    args.sim.out = out_dir(&args.sim, "tune");
     let setup = simulation_setup(&args.sim)?;
     let share = args.sim.params.share();
     let limit = setup.trajectory.trajectory.max_acceleration[0];
+    let observed = match &args.bag {
+        Some(dir) => {
+            let e = sweep::ObservedEdge::from_bag(dir)?;
+            if e.len() < 100 {
+                anyhow::bail!(
+                    "{}: only {} mm of edge seen in /edge_servo/edge; record a run first",
+                    dir.display(),
+                    e.len()
+                );
+            }
+            Some(e)
+        }
+        None => None,
+    };
+    let layout_edge = setup.layout.edge().clone();
+    let edge = |y: f64| match &observed {
+        Some(e) => e.x_at(y),
+        None => layout_edge.x_at(y),
+    };
+    let source = match &args.bag {
+        Some(d) => format!("edge observed in {}", d.display()),
+        None => format!("layout {}", sim::layout_label(&setup.layout)),
+    };
     let log_grid = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
         (0..n)
             .map(|i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
@@ -458,7 +494,7 @@ fn tune(args: TuneArgs) -> Result<()> {
     let mut candidates = Vec::new();
     for d in log_grid(0.005, 0.5, 13) {
         for m in log_grid(1e-5, 0.05, 13) {
-            candidates.push(sweep::evaluate_desired_path(&setup, &share, d, m)?);
+            candidates.push(sweep::evaluate_desired_path(&setup, &share, &edge, d, m)?);
         }
     }
     let feasible = |c: &&sweep::Candidate| c.limit_hits == 0;
@@ -470,7 +506,7 @@ fn tune(args: TuneArgs) -> Result<()> {
         .context("no D, M in the grid keeps the desired path within the acceleration limit")?;
     for d in log_grid(best.d / 1.5, best.d * 1.5, 7) {
         for m in log_grid(best.m / 1.8, best.m * 1.8, 7) {
-            candidates.push(sweep::evaluate_desired_path(&setup, &share, d, m)?);
+            candidates.push(sweep::evaluate_desired_path(&setup, &share, &edge, d, m)?);
         }
     }
     let best = candidates
@@ -498,8 +534,7 @@ fn tune(args: TuneArgs) -> Result<()> {
     let csv_file = args.sim.out.join("tune.csv");
     std::fs::write(&csv_file, csv).with_context(|| format!("writing {}", csv_file.display()))?;
     println!(
-        "Pareto front of the modified method (desired path, ideal camera, layout {}, x limit {limit} m/s^2):",
-        sim::layout_label(&setup.layout)
+        "Pareto front of the modified method (desired path, ideal camera, {source}, x limit {limit} m/s^2):"
     );
     println!(
         "| D [s] | M [s^2] | mean edge distance [mm] | peak filter accel. x [m/s^2] | limit hits |"
