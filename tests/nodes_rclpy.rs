@@ -152,6 +152,15 @@ fn rclpy_sees_every_node_its_joint_states_and_diagnostics() {
         );
     }
     assert!(seen["joint_states"].as_u64().unwrap() > 50, "{seen}");
+    // Each node logs to /rosout (at least its start, or a later message).
+    let rosout = seen["rosout"].as_object().unwrap();
+    assert!(!rosout.is_empty(), "nothing on /rosout: {seen}");
+    assert!(
+        rosout
+            .keys()
+            .all(|k| names.split(',').any(|n| k.ends_with(n))),
+        "{rosout:?}"
+    );
     assert_eq!(
         seen["joint_names"],
         serde_json::json!(["joint_a1", "joint_a2", "joint_a3", "joint_a4", "joint_a5", "joint_a6"])

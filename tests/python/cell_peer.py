@@ -149,6 +149,12 @@ def watch(args):
 
     node.create_subscription(JointState, "/joint_states", on_js, RELIABLE)
     node.create_subscription(DiagnosticArray, "/diagnostics", collect_diagnostics(seen), RELIABLE)
+    from rcl_interfaces.msg import Log
+    seen["rosout"] = {}
+    def on_log(msg):
+        seen["rosout"].setdefault(msg.name, msg.msg)
+    node.create_subscription(Log, "/rosout", on_log, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=rclpy.qos.DurabilityPolicy.TRANSIENT_LOCAL))
     wanted = [n for n in args.nodes.split(",") if n]
     def all_there():
         names = {n for n, _ in node.get_node_names_and_namespaces()}
