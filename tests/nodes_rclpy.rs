@@ -407,3 +407,47 @@ fn use_sim_time_follows_clock() {
         );
     }
 }
+
+#[test]
+fn remaps_namespaces_node_names_and_a_4_ms_cycle() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let domain = 149;
+    let mut cell = Cell::new(domain);
+    cell.start(
+        "sim_joint_state",
+        &[
+            "-r",
+            "__ns:=/cell1",
+            "-r",
+            "__node:=robot",
+            "-r",
+            "/joint_states:=/cell1/robot/joint_states",
+            "-p",
+            "cycle_time:=0.004",
+        ],
+    );
+    let seen = peer(
+        domain,
+        &[
+            "watch",
+            "--seconds",
+            "12",
+            "--nodes",
+            "robot",
+            "--joint-states",
+            "/cell1/robot/joint_states",
+            "--min-joint-states",
+            "1000",
+        ],
+    );
+    let nodes = seen["nodes_with_namespaces"].as_array().unwrap();
+    assert!(nodes.iter().any(|n| n == "/cell1/robot"), "{seen}");
+    assert!(seen["joint_states"].as_u64().unwrap() > 1000, "{seen}");
+    // 4 ms cycles: 250 joint states a second (allowing for a slow start of the echo).
+    let rate = seen["rate_hz"].as_f64().unwrap();
+    assert!((200.0..=260.0).contains(&rate), "{rate} Hz");
+    assert_eq!(
+        diag(&seen, "cell1/robot")["values"]["cycle_time_s"],
+        "0.004"
+    );
+}

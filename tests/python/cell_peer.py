@@ -147,7 +147,7 @@ def watch(args):
             seen["stamps_increase"] = False
         last[0] = t
 
-    node.create_subscription(JointState, "/joint_states", on_js, RELIABLE)
+    node.create_subscription(JointState, args.joint_states, on_js, RELIABLE)
     node.create_subscription(DiagnosticArray, "/diagnostics", collect_diagnostics(seen), RELIABLE)
     from rcl_interfaces.msg import Log
     seen["rosout"] = {}
@@ -158,9 +158,17 @@ def watch(args):
     wanted = [n for n in args.nodes.split(",") if n]
     def all_there():
         names = {n for n, _ in node.get_node_names_and_namespaces()}
-        return all(w in names for w in wanted) and all(w in seen["diagnostics"] for w in wanted)
-    spin_for(node, args.seconds, until=lambda: all_there() and seen["joint_states"] > 50)
+        return all(w in names for w in wanted) and all(
+            any(d == w or d.endswith("/" + w) for d in seen["diagnostics"]) for w in wanted)
+    first = [None]
+    def on_first(msg):
+        if first[0] is None:
+            first[0] = time.time()
+    node.create_subscription(JointState, args.joint_states, on_first, RELIABLE)
+    spin_for(node, args.seconds, until=lambda: all_there() and seen["joint_states"] > args.min_joint_states)
+    seen["rate_hz"] = seen["joint_states"] / max(1e-9, time.time() - first[0]) if first[0] else 0.0
     seen["nodes"] = sorted({n for n, _ in node.get_node_names_and_namespaces()})
+    seen["nodes_with_namespaces"] = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces())
     node.destroy_node()
     return seen
 
@@ -258,6 +266,8 @@ def main():
     p = sub.add_parser("watch")
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--nodes", default="")
+    p.add_argument("--joint-states", default="/joint_states")
+    p.add_argument("--min-joint-states", type=int, default=50)
     p = sub.add_parser("clock")
     p.add_argument("--start", type=float, default=1000.0)
     p.add_argument("--seconds", type=float, default=4.0)
