@@ -65,6 +65,35 @@ pub struct SimulationSetup {
     pub processing_latency: f64,
 }
 
+impl SimulationSetup {
+    /// The five nodes' parameters as the nodes load them (the package's files in `share`, then
+    /// `extra` files, then `more` parsed files such as command-line overrides) and the layout
+    /// of `sim_camera`.
+    pub fn load(
+        share: &std::path::Path,
+        extra: &[std::path::PathBuf],
+        more: &[crate::params::ParamFile],
+        passes: usize,
+        processing_latency: f64,
+    ) -> Result<Self, SimError> {
+        use crate::config::{load_with, resolve};
+        let param = |e: crate::params::ParamsError| SimError::Setup(e.to_string());
+        let camera: SimCameraConfig = load_with(share, "sim_camera", extra, more).map_err(param)?;
+        let layout = Layout::load(resolve(share, &camera.layout))
+            .map_err(|e| SimError::Setup(e.to_string()))?;
+        Ok(SimulationSetup {
+            robot: load_with(share, "sim_joint_state", extra, more).map_err(param)?,
+            extractor: load_with(share, "edge_extractor", extra, more).map_err(param)?,
+            trajectory: load_with(share, "impedance_trajectory", extra, more).map_err(param)?,
+            feedforward: load_with(share, "joint_feedforward", extra, more).map_err(param)?,
+            camera,
+            layout,
+            passes,
+            processing_latency,
+        })
+    }
+}
+
 /// Everything the nodes would publish, as it happens in simulated time. All methods default to
 /// doing nothing.
 #[allow(unused_variables)]

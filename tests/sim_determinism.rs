@@ -2,23 +2,10 @@
 //! cycle, including the rendered images' noise and the robot's encoder noise.
 
 use edge_servo::cell::source_share_dir;
-use edge_servo::config::{self, SimCameraConfig};
-use edge_servo::layout::Layout;
 use edge_servo::sim::{self, NoObserver, SimulationSetup};
 
 fn setup() -> SimulationSetup {
-    let share = source_share_dir();
-    let camera: SimCameraConfig = config::load(&share, "sim_camera", &[], &[]).unwrap();
-    SimulationSetup {
-        robot: config::load(&share, "sim_joint_state", &[], &[]).unwrap(),
-        extractor: config::load(&share, "edge_extractor", &[], &[]).unwrap(),
-        trajectory: config::load(&share, "impedance_trajectory", &[], &[]).unwrap(),
-        feedforward: config::load(&share, "joint_feedforward", &[], &[]).unwrap(),
-        layout: Layout::load(config::resolve(&share, &camera.layout)).unwrap(),
-        camera,
-        passes: 1,
-        processing_latency: 0.003,
-    }
+    SimulationSetup::load(&source_share_dir(), &[], &[], 1, 0.003).unwrap()
 }
 
 #[test]

@@ -25,13 +25,7 @@ use edge_servo::ros::trace::Trace;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("edge_extractor: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    edge_servo::ros::node::main_of("edge_extractor", run)
 }
 
 /// Counters for `/diagnostics`.
@@ -81,11 +75,6 @@ fn run() -> Result<()> {
                         trace.event("image", img.header.stamp.to_nanos(), 0);
                         n.images += 1;
                         waiting.push_back((img, Instant::now()));
-                        while waiting.len() > 4 {
-                            waiting.pop_front();
-                            n.invalid += 1;
-                            n.last_reason = "no joint state after the exposure".into();
-                        }
                     }
                 }
                 r = info_stream.next() => {
@@ -141,8 +130,11 @@ fn run() -> Result<()> {
                 if let Err(JointHistoryError::InFuture { .. } | JointHistoryError::Empty) =
                     pose_result
                 {
-                    if arrived.elapsed() < Duration::from_millis(100) {
-                        break; // the joint state after the exposure is still on its way
+                    // The joint state after the exposure may still be on its way; wait for it
+                    // up to 100 ms, and never hold more than four images: an image given up on
+                    // is still published, as an invalid observation that says why.
+                    if arrived.elapsed() < Duration::from_millis(100) && waiting.len() <= 4 {
+                        break;
                     }
                 }
                 let (img, arrived) = waiting.pop_front().expect("front exists");

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use edge_servo::cell::{self, CellConfig, CellParams};
-use edge_servo::config::{self, ImpedanceTrajectoryConfig, SimCameraConfig};
+use edge_servo::config;
 use edge_servo::layout::Layout;
 use edge_servo::params::{self, ParamFile};
 use edge_servo::plot;
@@ -289,15 +289,7 @@ fn launch(args: LaunchArgs) -> Result<()> {
         run_time,
         out.join("logs").display()
     );
-    let bar = (!sim_args.quiet && !sim_args.json).then(|| {
-        let bar = indicatif::ProgressBar::new(1000);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("running [{bar:40}] {percent:>3}% {elapsed}")
-                .expect("template")
-                .progress_chars("=> "),
-        );
-        bar
-    });
+    let bar = progress_bar("running", sim_args.quiet || sim_args.json);
     let started = std::time::Instant::now();
     let run = edge_servo::ros::launch::run(&opts, &running, &mut |f| {
         if let Some(b) = &bar {
@@ -600,46 +592,51 @@ fn override_file(params: &ParamArgs) -> Result<(String, ParamFile)> {
     Ok(config::wildcard_file(&overrides)?)
 }
 
-/// Loads the five nodes' parameters and the layout the way the nodes do.
+/// Loads the five nodes' parameters and the layout the way the nodes do, then applies the
+/// command line's layout, method, D and M.
 fn simulation_setup(args: &SimulateArgs) -> Result<SimulationSetup> {
     let share = args.params.share();
-    let extra = &args.params.params;
     let (_, overrides) = override_file(&args.params)?;
-    let more = std::slice::from_ref(&overrides);
-    let mut trajectory: ImpedanceTrajectoryConfig =
-        config::load_with(&share, "impedance_trajectory", extra, more)
-            .context("impedance_trajectory parameters")?;
+    let mut setup = SimulationSetup::load(
+        &share,
+        &args.params.params,
+        std::slice::from_ref(&overrides),
+        args.passes,
+        args.processing_latency,
+    )?;
+    let filter = &mut setup.trajectory.trajectory.filter;
     if let Some(m) = &args.method {
-        trajectory.trajectory.filter.method = m.parse()?;
+        filter.method = m.parse()?;
     }
     if let Some(d) = args.d {
-        trajectory.trajectory.filter.d[0] = d;
+        filter.d[0] = d;
     }
     if let Some(m) = args.m {
-        trajectory.trajectory.filter.m[0] = m;
+        filter.m[0] = m;
     }
-    trajectory.trajectory.validate()?;
-    let mut camera: SimCameraConfig =
-        config::load_with(&share, "sim_camera", extra, more).context("sim_camera parameters")?;
+    setup.trajectory.trajectory.validate()?;
     if let Some(f) = &args.layout {
-        camera.layout = std::fs::canonicalize(f)
+        setup.camera.layout = std::fs::canonicalize(f)
             .with_context(|| format!("layout {}", f.display()))?
             .display()
             .to_string();
+        setup.layout = Layout::load(&setup.camera.layout)?;
     }
-    let layout = Layout::load(config::resolve(&share, &camera.layout))?;
-    Ok(SimulationSetup {
-        robot: config::load_with(&share, "sim_joint_state", extra, more)
-            .context("sim_joint_state parameters")?,
-        extractor: config::load_with(&share, "edge_extractor", extra, more)
-            .context("edge_extractor parameters")?,
-        feedforward: config::load_with(&share, "joint_feedforward", extra, more)
-            .context("joint_feedforward parameters")?,
-        camera,
-        trajectory,
-        layout,
-        passes: args.passes,
-        processing_latency: args.processing_latency,
+    Ok(setup)
+}
+
+/// A progress bar of 1000 steps with `what` in front, unless `hidden`.
+fn progress_bar(what: &str, hidden: bool) -> Option<indicatif::ProgressBar> {
+    (!hidden).then(|| {
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{what} [{{bar:40}}] {{percent:>3}}% {{elapsed}}"
+            ))
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        bar
     })
 }
 
@@ -662,17 +659,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     let share = args.params.share();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let bar = (!args.quiet && !args.json).then(|| {
-        let bar = indicatif::ProgressBar::new(1000);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "simulating [{bar:40}] {percent:>3}% {elapsed}",
-            )
-            .expect("template")
-            .progress_chars("=> "),
-        );
-        bar
-    });
+    let bar = progress_bar("simulating", args.quiet || args.json);
     let mut progress = Progress(bar);
     let started = std::time::Instant::now();
     let bag_dir = args.out.join("bag");
@@ -732,27 +719,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         m.wall_s,
         m.sim_duration_s / m.wall_s
     );
-    println!(
-        "  mean distance to the edge: desired {:.2} mm, actual {:.2} mm (max {:.2} mm)",
-        m.mean_edge_distance_desired_m * 1e3,
-        m.mean_edge_distance_actual_m * 1e3,
-        m.max_edge_distance_actual_m * 1e3
-    );
-    println!(
-        "  tracking error (actual - desired): mean {:.3} mm, max {:.3} mm",
-        m.mean_tracking_error_m * 1e3,
-        m.max_tracking_error_m * 1e3
-    );
-    println!(
-        "  peak desired acceleration {:.2} m/s^2 (x {:.2}), acceleration-limit hits {}, lag {:.3} s",
-        m.peak_cartesian_accel_desired_mps2, m.peak_cartesian_accel_desired_x_mps2, m.accel_limit_hits, m.lag_s
-    );
-    println!(
-        "  peak joint command acceleration [rad/s^2]: {}",
-        m.peak_joint_accel_command_radps2
-            .map(|a| format!("{a:.1}"))
-            .join(", ")
-    );
+    print_metrics(m);
     println!(
         "  images {} ({} without an edge{}), unseen steps {}, stops {}",
         result.images,

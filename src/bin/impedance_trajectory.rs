@@ -28,13 +28,7 @@ use nalgebra::Point3;
 use ros2_client::builtin_interfaces::Time;
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("impedance_trajectory: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    edge_servo::ros::node::main_of("impedance_trajectory", run)
 }
 
 #[derive(Default)]

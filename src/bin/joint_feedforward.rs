@@ -21,13 +21,7 @@ use edge_servo::ros::trace::Trace;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("joint_feedforward: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    edge_servo::ros::node::main_of("joint_feedforward", run)
 }
 
 fn run() -> Result<()> {

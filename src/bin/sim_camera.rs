@@ -20,13 +20,7 @@ use edge_servo::ros::node::RosNode;
 use edge_servo::ros::topics;
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("sim_camera: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    edge_servo::ros::node::main_of("sim_camera", run)
 }
 
 fn run() -> Result<()> {

@@ -19,13 +19,7 @@ use edge_servo::ros::timing::{sleep_until, PeriodStats};
 use edge_servo::ros::topics;
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("sim_joint_state: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    edge_servo::ros::node::main_of("sim_joint_state", run)
 }
 
 fn run() -> Result<()> {

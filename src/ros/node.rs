@@ -107,6 +107,18 @@ fn block_term_signals() -> libc::sigset_t {
     }
 }
 
+/// The `main` of a node binary: runs `run`, and turns an error into one line on stderr and exit
+/// code 1.
+pub fn main_of(name: &str, run: impl FnOnce() -> Result<()>) -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// With `EDGE_SERVO_RT_PRIORITY=N` (1..=99) the process runs under SCHED_FIFO at priority N,
 /// as the control loop of a robot cell should (it needs CAP_SYS_NICE or root). Call it before
 /// any thread starts: threads inherit the policy.
