@@ -69,7 +69,7 @@ pub struct TopicSpec {
     pub type_name: String,
     /// `cdr`.
     pub serialization_format: String,
-    /// `ros2msg` (or `ros2idl`; empty when there is no schema).
+    /// `ros2msg` (or `ros2idl`; empty when the definition is not known).
     pub schema_encoding: String,
     /// The schema text (see [`crate::ros::msgdef::ros2msg_schema`]).
     pub schema_text: String,
@@ -298,7 +298,9 @@ impl BagWriter {
             ),
             ("topic_type_hash".to_owned(), spec.type_hash.clone()),
         ]);
-        let schema_id = if spec.schema_encoding.is_empty() && spec.schema_text.is_empty() {
+        // A type without a definition still gets its Schema record (empty encoding and
+        // data), as rosbag2 writes one: readers take the type name from the schema.
+        let schema_id = if spec.type_name.is_empty() {
             0
         } else {
             self.mcap()

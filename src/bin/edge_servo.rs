@@ -47,6 +47,77 @@ enum Command {
     /// Learn the joint feedforward of eq. (1) on the simulated robot and report the tracking
     /// error along the reference motion without feedforward, before and after learning.
     Learn(LearnArgs),
+    /// Record topics of any type from DDS into a rosbag2 bag (MCAP), as `ros2 bag record`:
+    /// every topic, or the ones named, subscribed as their publishers appear, with the QoS
+    /// they offer. Ctrl-C (SIGINT) or SIGTERM closes the bag complete.
+    Record(RecordArgs),
+    /// Publish a rosbag2 bag with its original timing, as `ros2 bag play`, and report how late
+    /// the messages left. Reads bags of other tools too (MCAP, with or without metadata.yaml).
+    Play(PlayArgs),
+    /// What `ros2 bag info` prints for a bag (a directory or an .mcap file).
+    Info(InfoArgs),
+    /// Complete a bag whose recorder was killed: rebuild each damaged file from its complete
+    /// chunks (the original is kept as <file>.damaged) and write metadata.yaml.
+    Repair(InfoArgs),
+}
+
+#[derive(Args)]
+struct RecordArgs {
+    /// The bag directory to create (it must not exist).
+    #[arg(long, short = 'o', value_name = "DIR")]
+    out: PathBuf,
+    /// Topics to record (default: every topic).
+    #[arg(value_name = "TOPIC")]
+    topics: Vec<String>,
+    /// With no topic named, also record hidden topics (a part of the name starts with `_`).
+    #[arg(long)]
+    include_hidden: bool,
+    /// Chunk compression: none (rosbag2's default), zstd or lz4.
+    #[arg(long, default_value = "none")]
+    compression: String,
+    /// Print only the summary at the end.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct PlayArgs {
+    /// The bag: a rosbag2 directory or an .mcap file.
+    #[arg(value_name = "DIR")]
+    bag: PathBuf,
+    /// Speed factor (2: twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    rate: f64,
+    /// Start over at the end, until Ctrl-C.
+    #[arg(long = "loop")]
+    looped: bool,
+    /// Publish /clock (rosgraph_msgs/msg/Clock) in the bag's time at HZ (default 100) and
+    /// before every message, for nodes run with -p use_sim_time:=true.
+    #[arg(long, value_name = "HZ", num_args = 0..=1, default_missing_value = "100")]
+    clock: Option<f64>,
+    /// Play only these topics.
+    #[arg(long, value_name = "TOPIC", num_args = 1..)]
+    topics: Vec<String>,
+    /// Publish topic FROM as TO.
+    #[arg(long, value_name = "FROM:=TO", num_args = 1..)]
+    remap: Vec<String>,
+    /// Wait this long before the first message [s].
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    delay: f64,
+    /// Before starting, wait until every played topic has a subscriber, at most S seconds
+    /// (default 10).
+    #[arg(long, value_name = "S", num_args = 0..=1, default_missing_value = "10")]
+    wait_for_subscribers: Option<f64>,
+    /// Print only the report at the end.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct InfoArgs {
+    /// The bag: a rosbag2 directory or an .mcap file.
+    #[arg(value_name = "DIR")]
+    bag: PathBuf,
 }
 
 /// Where the parameters come from, shared by the subcommands.
@@ -157,6 +228,9 @@ struct SimulateArgs {
     /// Do not write the bag (DIR/bag).
     #[arg(long)]
     no_bag: bool,
+    /// Chunk compression of the bag `simulate` writes: none, zstd or lz4.
+    #[arg(long, default_value = "none", value_name = "C")]
+    bag_compression: String,
 }
 
 #[derive(Args)]
@@ -209,7 +283,234 @@ fn main() -> Result<()> {
         Command::Sweep(args) => sweep_cmd(args),
         Command::Tune(args) => tune(args),
         Command::Launch(args) => launch(args),
+        Command::Record(args) => record(args),
+        Command::Play(args) => play(args),
+        Command::Info(args) => {
+            print!("{}", edge_servo::bag::info(&args.bag)?);
+            Ok(())
+        }
+        Command::Repair(args) => repair(args),
     }
+}
+
+fn compression(name: &str) -> Result<edge_servo::bag::ChunkCompression> {
+    use edge_servo::bag::ChunkCompression;
+    match name {
+        "none" | "" => Ok(ChunkCompression::None),
+        "zstd" => Ok(ChunkCompression::Zstd),
+        "lz4" => Ok(ChunkCompression::Lz4),
+        other => anyhow::bail!("compression `{other}`: expected none, zstd or lz4"),
+    }
+}
+
+fn qos_summary(offered: &[edge_servo::bag::QosProfile]) -> String {
+    let mut kinds: Vec<String> = offered
+        .iter()
+        .map(|q| format!("{}, {}", q.reliability.as_str(), q.durability.as_str()))
+        .collect();
+    kinds.dedup();
+    kinds.join("; ")
+}
+
+fn dds_setting() -> String {
+    format!(
+        "ROS_DOMAIN_ID {}, {}",
+        edge_servo::ros::node::domain_id().unwrap_or(0),
+        if edge_servo::ros::node::localhost_only() {
+            "localhost only"
+        } else {
+            "all interfaces"
+        }
+    )
+}
+
+fn record(args: RecordArgs) -> Result<()> {
+    use edge_servo::ros::record::{self, RecordEvent, RecordOptions};
+    // Before any thread starts: the signals go to one thread, never to DDS's.
+    let running = edge_servo::ros::node::stop_on_signals()?;
+    let options = RecordOptions {
+        topics: args.topics.clone(),
+        include_hidden: args.include_hidden,
+        compression: compression(&args.compression)?,
+        ..RecordOptions::new(&args.out)
+    };
+    if !args.quiet {
+        eprintln!(
+            "recording {} into {} ({}); Ctrl-C stops",
+            if args.topics.is_empty() {
+                "every topic".to_string()
+            } else {
+                args.topics.join(" ")
+            },
+            args.out.display(),
+            dds_setting()
+        );
+    }
+    let quiet = args.quiet;
+    let report = record::record(&options, &running, &mut |e| match e {
+        RecordEvent::Subscribed {
+            topic,
+            type_name,
+            offered,
+            known_type,
+        } if !quiet => eprintln!(
+            "  subscribed to {topic} ({type_name}{}; {})",
+            if known_type {
+                ""
+            } else {
+                ", definition unknown"
+            },
+            qos_summary(&offered)
+        ),
+        RecordEvent::Warning(w) => eprintln!("warning: {w}"),
+        _ => {}
+    })
+    .with_context(|| format!("recording into {}", args.out.display()))?;
+    let mib = report.bytes() as f64 / (1024.0 * 1024.0);
+    println!(
+        "recorded {} messages ({mib:.1} MiB) on {} topics in {:.1} s ({:.1} MiB/s) into {}",
+        report.messages(),
+        report.topics.len(),
+        report.wall_s,
+        mib / report.wall_s.max(1e-9),
+        args.out.display()
+    );
+    for t in &report.topics {
+        println!("  {}: {} messages ({})", t.name, t.messages, t.type_name);
+    }
+    Ok(())
+}
+
+fn play(args: PlayArgs) -> Result<()> {
+    use edge_servo::ros::play::{self, PlayEvent, PlayOptions};
+    let running = edge_servo::ros::node::stop_on_signals()?;
+    let remaps = args
+        .remap
+        .iter()
+        .map(|r| play::parse_remap(r))
+        .collect::<Result<Vec<_>, _>>()?;
+    if !(args.delay.is_finite() && args.delay >= 0.0) {
+        anyhow::bail!("--delay {}: expected seconds >= 0", args.delay);
+    }
+    let wait = match args.wait_for_subscribers {
+        Some(s) if s.is_finite() && s >= 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+        Some(s) => anyhow::bail!("--wait-for-subscribers {s}: expected seconds >= 0"),
+        None => None,
+    };
+    let options = PlayOptions {
+        rate: args.rate,
+        looped: args.looped,
+        clock_hz: args.clock,
+        topics: args.topics.clone(),
+        remaps,
+        delay: std::time::Duration::from_secs_f64(args.delay),
+        wait_for_subscribers: wait,
+        ..PlayOptions::new(&args.bag)
+    };
+    let quiet = args.quiet;
+    if !quiet {
+        eprintln!(
+            "playing {} ({}); Ctrl-C stops",
+            args.bag.display(),
+            dds_setting()
+        );
+    }
+    let report = play::play(&options, &running, &mut |e| match e {
+        PlayEvent::Topic {
+            bag_topic,
+            published_as,
+            type_name,
+            reliable,
+            transient_local,
+        } if !quiet => eprintln!(
+            "  {bag_topic}{} ({type_name}; {}, {})",
+            if published_as != bag_topic {
+                format!(" as {published_as}")
+            } else {
+                String::new()
+            },
+            if reliable { "reliable" } else { "best effort" },
+            if transient_local {
+                "transient local"
+            } else {
+                "volatile"
+            }
+        ),
+        PlayEvent::Subscribers { missing } if !missing.is_empty() => {
+            eprintln!("warning: no subscriber on {}", missing.join(", "))
+        }
+        PlayEvent::Loop(n) if n > 0 && !quiet => eprintln!("  loop {}", n + 1),
+        PlayEvent::Warning(w) => eprintln!("warning: {w}"),
+        _ => {}
+    })
+    .with_context(|| format!("playing {}", args.bag.display()))?;
+    println!(
+        "played {} messages on {} topics in {:.2} s (bag {:.2} s, rate {}, {} loop{}){}",
+        report.messages(),
+        report.published.len(),
+        report.wall_s,
+        report.bag_s,
+        args.rate,
+        report.loops,
+        if report.loops == 1 { "" } else { "s" },
+        if report.interrupted {
+            ", interrupted"
+        } else {
+            ""
+        }
+    );
+    if let Some(t) = report.timing {
+        println!(
+            "  timing error (lateness against the bag's timing, {} messages): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+            t.count,
+            t.p50_s * 1e3,
+            t.p99_s * 1e3,
+            t.max_s * 1e3
+        );
+    }
+    if report.clock_messages > 0 {
+        println!("  /clock: {} messages", report.clock_messages);
+    }
+    if report.failed > 0 || report.skipped > 0 {
+        println!(
+            "  {} messages not delivered (a reliable subscriber stopped acknowledging), {} skipped",
+            report.failed, report.skipped
+        );
+    }
+    for (topic, n) in &report.published {
+        println!("  {topic}: {n}");
+    }
+    Ok(())
+}
+
+fn repair(args: InfoArgs) -> Result<()> {
+    let report = edge_servo::bag::repair(&args.bag)
+        .with_context(|| format!("repairing {}", args.bag.display()))?;
+    for f in &report.files {
+        match &f.backup {
+            Some(backup) => println!(
+                "{}: rebuilt with {} messages (the damaged original is {})",
+                f.path.display(),
+                f.message_count,
+                backup.display()
+            ),
+            None => println!(
+                "{}: complete, {} messages, left as it was",
+                f.path.display(),
+                f.message_count
+            ),
+        }
+        for d in &f.damage {
+            println!("  lost: {d}");
+        }
+    }
+    println!(
+        "wrote {} ({} messages on {} topics)",
+        args.bag.join(edge_servo::bag::METADATA_FILE).display(),
+        report.metadata.message_count,
+        report.metadata.topics_with_message_count.len()
+    );
+    Ok(())
 }
 
 /// The summary of a run's metrics, as `simulate` and `launch` print it.
@@ -678,6 +979,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             base_frame: cell.params.base_frame.clone(),
             orientation: cell.reference.orientation(),
             cycle_time: setup.trajectory.trajectory.filter.cycle_time,
+            compression: compression(&args.bag_compression)?,
         };
         let mut bag = SimBag::create(&bag_dir, bag_setup, &mut progress)?;
         let result = sim::run(&setup, &share, &mut bag)?;

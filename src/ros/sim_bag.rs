@@ -25,6 +25,9 @@ pub struct SimBagSetup {
     pub base_frame: String,
     pub orientation: UnitQuaternion<f64>,
     pub cycle_time: f64,
+    /// Chunk compression (none by default: the camera noise makes images incompressible
+    /// enough that compressing costs more time than writing).
+    pub compression: ChunkCompression,
 }
 
 /// A [`SimObserver`] that writes a bag (and forwards progress to another observer).
@@ -41,15 +44,14 @@ fn ns(t: f64) -> u64 {
 }
 
 impl<'a> SimBag<'a> {
-    /// A bag in `dir` (which must not exist yet). Chunks are not compressed: the camera noise
-    /// makes images incompressible, and compressing would cost more time than writing.
+    /// A bag in `dir` (which must not exist yet), chunks compressed as `setup` says.
     pub fn create(
         dir: &Path,
         setup: SimBagSetup,
         inner: &'a mut dyn SimObserver,
     ) -> Result<Self, BagError> {
         let options = BagWriterOptions {
-            compression: ChunkCompression::None,
+            compression: setup.compression,
             ..Default::default()
         };
         let mut writer = BagWriter::create(dir, options)?;

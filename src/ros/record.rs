@@ -1,0 +1,541 @@
+//! `edge_servo record`: records topics of any type from DDS into a rosbag2 bag, as
+//! `ros2 bag record` does. Every 200 ms it looks at the publishers DDS discovery found, and
+//! subscribes to each new ROS topic (all of them, or the ones named) with the QoS its
+//! publishers offer (reliable if all of them are, transient local if all of them are). The
+//! messages are kept as the bytes that came over the wire and written as they arrive: log
+//! time = when DDS received the message, publish time = the publisher's source timestamp.
+//!
+//! A topic of a type edge_servo knows gets the full `ros2msg` schema and its RIHS01 hash; any
+//! other gets its type name with an empty schema, as rosbag2 writes a type it has no
+//! definition of, and the type hash the publisher announces (Jazzy's rmw puts
+//! `typehash=RIHS01_...;` in the endpoint's user data).
+//!
+//! The bag closes complete when `running` goes false (SIGINT, SIGTERM). Killed, it is
+//! readable up to its last chunk: chunks close at 768 KiB, after 1 s of messages, and when no
+//! message came for 100 ms, and each closed chunk goes to the operating system at once
+//! (`edge_servo repair` completes such a bag).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
+use ros2_client::dds::rustdds::no_key::SimpleDataReader;
+use ros2_client::dds::rustdds::{QosPolicyBuilder, Subscriber, TopicKind};
+use ros2_client::dds::Context;
+use ros2_client::{NodeName, NodeOptions};
+
+use crate::bag::{
+    BagError, BagMetadata, BagWriter, BagWriterOptions, ChunkCompression, QosProfile, TopicId,
+    TopicSpec,
+};
+use crate::ros::interfaces::{schema_text_of, type_hash_of};
+use crate::ros::raw::{self, RawCdr, RawDeserializer};
+
+/// What went wrong while recording.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    #[error("DDS: {0}")]
+    Dds(String),
+    #[error("topic {topic}: {reason}")]
+    Topic { topic: String, reason: String },
+}
+
+/// How to record.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
+    /// The bag directory to create (it must not exist).
+    pub out: PathBuf,
+    /// ROS topics to record (`/a/b`); empty: every topic.
+    pub topics: Vec<String>,
+    /// With no topics named, also record hidden topics (a part of the name starts with `_`).
+    pub include_hidden: bool,
+    /// Compression of the MCAP chunks.
+    pub compression: ChunkCompression,
+    /// How often discovery is looked at for new topics.
+    pub discovery_period: Duration,
+}
+
+impl RecordOptions {
+    /// Every topic into `out`, uncompressed, looking for topics every 200 ms.
+    pub fn new(out: impl Into<PathBuf>) -> Self {
+        RecordOptions {
+            out: out.into(),
+            topics: Vec::new(),
+            include_hidden: false,
+            compression: ChunkCompression::None,
+            discovery_period: Duration::from_millis(200),
+        }
+    }
+}
+
+/// Something the user may want to know while recording.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RecordEvent {
+    /// Recording of a topic started.
+    Subscribed {
+        topic: String,
+        type_name: String,
+        offered: Vec<QosProfile>,
+        known_type: bool,
+    },
+    /// Something was skipped.
+    Warning(String),
+}
+
+/// What was recorded on one topic.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicReport {
+    pub name: String,
+    pub type_name: String,
+    pub messages: u64,
+    pub bytes: u64,
+}
+
+/// What a recording wrote.
+#[derive(Debug, Clone)]
+pub struct RecordReport {
+    pub metadata: BagMetadata,
+    pub topics: Vec<TopicReport>,
+    /// From the start of recording to the stop [s].
+    pub wall_s: f64,
+}
+
+impl RecordReport {
+    /// Messages written.
+    pub fn messages(&self) -> u64 {
+        self.topics.iter().map(|t| t.messages).sum()
+    }
+
+    /// Message bytes written.
+    pub fn bytes(&self) -> u64 {
+        self.topics.iter().map(|t| t.bytes).sum()
+    }
+}
+
+/// One recorded topic.
+struct Recorded {
+    report: TopicReport,
+    id: TopicId,
+    reader: SimpleDataReader<RawCdr, RawDeserializer>,
+}
+
+/// A topic seen in discovery: its type and the profiles its publishers offer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscoveredTopic {
+    pub name: String,
+    pub dds_type: String,
+    pub offered: Vec<QosProfile>,
+    /// `RIHS01_...` announced by a publisher, or empty.
+    pub type_hash: String,
+    /// Publishers announcing another type (skipped).
+    pub other_types: Vec<String>,
+}
+
+/// `typehash=RIHS01_...;` in an endpoint's user data (what Jazzy's rmw announces).
+pub fn type_hash_from_user_data(user_data: &[u8]) -> Option<String> {
+    let text = std::str::from_utf8(user_data).ok()?;
+    text.split(';')
+        .filter_map(|kv| kv.trim().strip_prefix("typehash="))
+        .find(|h| h.starts_with("RIHS01_") && h.len() == 71)
+        .map(str::to_owned)
+}
+
+/// Groups discovered publishers `(dds topic, dds type, offered profile, user data)` by ROS
+/// topic. The type of a topic is the one most of its publishers announce.
+pub fn group_publishers<'a>(
+    writers: impl IntoIterator<Item = (&'a str, &'a str, QosProfile, &'a [u8])>,
+) -> Vec<DiscoveredTopic> {
+    let mut by_topic: BTreeMap<String, Vec<(String, QosProfile, Option<String>)>> = BTreeMap::new();
+    for (dds_topic, dds_type, qos, user_data) in writers {
+        if let Some(name) = raw::ros_topic_name(dds_topic) {
+            by_topic.entry(name).or_default().push((
+                dds_type.to_owned(),
+                qos,
+                type_hash_from_user_data(user_data),
+            ));
+        }
+    }
+    by_topic
+        .into_iter()
+        .map(|(name, pubs)| {
+            let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+            for (t, _, _) in &pubs {
+                *counts.entry(t.as_str()).or_default() += 1;
+            }
+            let dds_type = counts
+                .iter()
+                .max_by_key(|(t, n)| (**n, std::cmp::Reverse(**t)))
+                .map(|(t, _)| (*t).to_owned())
+                .unwrap_or_default();
+            let mut offered = Vec::new();
+            let mut type_hash = String::new();
+            let mut other_types = Vec::new();
+            for (t, qos, hash) in pubs {
+                if t == dds_type {
+                    offered.push(qos);
+                    if let (true, Some(h)) = (type_hash.is_empty(), hash) {
+                        type_hash = h;
+                    }
+                } else if !other_types.contains(&t) {
+                    other_types.push(t);
+                }
+            }
+            DiscoveredTopic {
+                name,
+                dds_type,
+                offered,
+                type_hash,
+                other_types,
+            }
+        })
+        .collect()
+}
+
+/// The bag topic of a discovered topic: the schema and hash of a type edge_servo knows, else
+/// the type name with an empty schema and the announced hash.
+pub fn topic_spec(d: &DiscoveredTopic) -> TopicSpec {
+    let type_name = raw::ros_type_name(&d.dds_type).unwrap_or_else(|| d.dds_type.clone());
+    let (schema_encoding, schema_text, type_hash) =
+        match (schema_text_of(&type_name), type_hash_of(&type_name)) {
+            (Ok(text), Ok(hash)) => ("ros2msg".to_owned(), text, hash),
+            _ => (String::new(), String::new(), d.type_hash.clone()),
+        };
+    TopicSpec {
+        name: d.name.clone(),
+        type_name,
+        serialization_format: "cdr".to_owned(),
+        schema_encoding,
+        schema_text,
+        type_hash,
+        offered_qos_profiles: d.offered.clone(),
+    }
+}
+
+/// `name` as an absolute ROS topic name (`joint_states` -> `/joint_states`).
+pub fn absolute_topic(name: &str) -> String {
+    if name.starts_with('/') {
+        name.to_owned()
+    } else {
+        format!("/{name}")
+    }
+}
+
+/// The recorder's view of the participant's discovery.
+fn discovered(ctx: &Context) -> Vec<DiscoveredTopic> {
+    let writers = ctx.domain_participant().discovered_writers();
+    group_publishers(writers.iter().map(|w| {
+        let p = &w.publication_topic_data;
+        (
+            p.topic_name.as_str(),
+            p.type_name.as_str(),
+            raw::offered_profile(
+                p.reliability,
+                p.durability,
+                p.liveliness,
+                p.deadline,
+                p.lifespan,
+            ),
+            w.user_data.as_slice(),
+        )
+    }))
+}
+
+fn ros_distro() -> String {
+    std::env::var("ROS_DISTRO")
+        .ok()
+        .filter(|d| !d.is_empty())
+        .unwrap_or_else(|| "jazzy".to_owned())
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Records until `running` goes false. Call [`crate::ros::node::stop_on_signals`] before, so
+/// SIGINT and SIGTERM end the recording with a complete bag.
+pub fn record(
+    options: &RecordOptions,
+    running: &AtomicBool,
+    events: &mut dyn FnMut(RecordEvent),
+) -> Result<RecordReport, RecordError> {
+    let wanted: Vec<String> = options.topics.iter().map(|t| absolute_topic(t)).collect();
+    let mut writer = BagWriter::create(
+        &options.out,
+        BagWriterOptions {
+            compression: options.compression,
+            ros_distro: ros_distro(),
+            ..BagWriterOptions::default()
+        },
+    )?;
+    let ctx = crate::ros::node::make_context().map_err(|e| RecordError::Dds(format!("{e:#}")))?;
+    // A node, so that the recorder shows in the ROS graph (`ros2 node list`).
+    let node = ctx
+        .new_node(
+            NodeName::new("/", "edge_servo_record").map_err(|e| RecordError::Dds(e.to_string()))?,
+            NodeOptions::new()
+                .enable_rosout(false)
+                .start_parameter_services(false),
+        )
+        .map_err(|e| RecordError::Dds(format!("the recorder node: {e:?}")))?;
+    let participant = ctx.domain_participant();
+    let subscriber: Subscriber = participant
+        .create_subscriber(&QosPolicyBuilder::new().build())
+        .map_err(|e| RecordError::Dds(format!("a subscriber: {e}")))?;
+    let mut poll = Poll::new().map_err(|e| RecordError::Dds(format!("a poll: {e}")))?;
+    let mut mio_events = Events::with_capacity(64);
+    let mut recorded: Vec<Recorded> = Vec::new();
+    let mut refused: HashMap<String, String> = HashMap::new();
+    let started = Instant::now();
+    let mut next_discovery = started;
+    let mut unflushed = false;
+    let mut last_message = Instant::now();
+
+    let result = (|| -> Result<(), RecordError> {
+        while running.load(Ordering::SeqCst) {
+            let now = Instant::now();
+            if now >= next_discovery {
+                next_discovery = now + options.discovery_period;
+                for d in discovered(&ctx) {
+                    if recorded.iter().any(|r| r.report.name == d.name)
+                        || refused.contains_key(&d.name)
+                    {
+                        continue;
+                    }
+                    let selected = if wanted.is_empty() {
+                        options.include_hidden || !raw::is_hidden(&d.name)
+                    } else {
+                        wanted.contains(&d.name)
+                    };
+                    if !selected || d.offered.is_empty() {
+                        continue;
+                    }
+                    if !d.other_types.is_empty() {
+                        events(RecordEvent::Warning(format!(
+                            "{}: publishers of other types ({}) are not recorded",
+                            d.name,
+                            d.other_types.join(", ")
+                        )));
+                    }
+                    let spec = topic_spec(&d);
+                    let qos = raw::reader_qos(&d.offered);
+                    let dds_name = match raw::dds_topic_name(&d.name) {
+                        Ok(n) => n,
+                        Err(e) => {
+                            refused.insert(d.name.clone(), e.to_string());
+                            events(RecordEvent::Warning(e.to_string()));
+                            continue;
+                        }
+                    };
+                    let topic = participant
+                        .create_topic(dds_name, d.dds_type.clone(), &qos, TopicKind::NoKey)
+                        .map_err(|e| RecordError::Topic {
+                            topic: d.name.clone(),
+                            reason: format!("cannot create the DDS topic: {e}"),
+                        })?;
+                    let mut reader = subscriber
+                        .create_simple_datareader_no_key::<RawCdr, RawDeserializer>(
+                            &topic,
+                            Some(qos),
+                        )
+                        .map_err(|e| RecordError::Topic {
+                            topic: d.name.clone(),
+                            reason: format!("cannot subscribe: {e}"),
+                        })?;
+                    poll.registry()
+                        .register(&mut reader, Token(recorded.len()), Interest::READABLE)
+                        .map_err(|e| RecordError::Dds(format!("polling {}: {e}", d.name)))?;
+                    let known_type = !spec.schema_text.is_empty();
+                    let id = writer.add_topic(spec.clone())?;
+                    events(RecordEvent::Subscribed {
+                        topic: d.name.clone(),
+                        type_name: spec.type_name.clone(),
+                        offered: d.offered.clone(),
+                        known_type,
+                    });
+                    recorded.push(Recorded {
+                        report: TopicReport {
+                            name: d.name,
+                            type_name: spec.type_name,
+                            messages: 0,
+                            bytes: 0,
+                        },
+                        id,
+                        reader,
+                    });
+                }
+            }
+            let wait = next_discovery
+                .saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(20));
+            match poll.poll(&mut mio_events, Some(wait)) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(RecordError::Dds(format!("poll: {e}"))),
+            }
+            // Drain every reader: a notification may cover several samples or be missed.
+            let got = drain(&mut recorded, &mut writer)?;
+            if got > 0 {
+                unflushed = true;
+                last_message = Instant::now();
+            } else if unflushed && last_message.elapsed() >= Duration::from_millis(100) {
+                writer.flush()?;
+                unflushed = false;
+            }
+        }
+        drain(&mut recorded, &mut writer)?;
+        Ok(())
+    })();
+
+    // Leave the graph cleanly (readers, node, then the participant), then close the bag.
+    let topics: Vec<TopicReport> = recorded.iter().map(|r| r.report.clone()).collect();
+    drop(recorded);
+    drop(subscriber);
+    drop(node);
+    drop(participant);
+    std::thread::sleep(Duration::from_millis(100));
+    drop(ctx);
+    let wall_s = started.elapsed().as_secs_f64();
+    let metadata = writer.finish()?;
+    result?;
+    Ok(RecordReport {
+        metadata,
+        topics,
+        wall_s,
+    })
+}
+
+/// Writes what the readers have; the number of messages.
+fn drain(recorded: &mut [Recorded], writer: &mut BagWriter) -> Result<u64, RecordError> {
+    let mut n = 0;
+    for r in recorded.iter_mut() {
+        r.reader.drain_read_notifications();
+        loop {
+            match r.reader.try_take_one() {
+                Ok(Some(sample)) => {
+                    let log = raw::timestamp_nanos(sample.receive_instant);
+                    let log = if log == 0 { now_ns() } else { log };
+                    let publish = sample.source_timestamp().map_or(log, raw::timestamp_nanos);
+                    let message = sample.into_value();
+                    writer.write(r.id, log, publish, &message.data)?;
+                    r.report.messages += 1;
+                    r.report.bytes += message.data.len() as u64;
+                    n += 1;
+                }
+                Ok(None) => break,
+                // Nothing of a raw reader fails to decode; skip what DDS refuses.
+                Err(_) => continue,
+            }
+        }
+    }
+    Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bag::{Durability, Reliability};
+
+    #[test]
+    fn publishers_grouped_by_topic() {
+        let be = QosProfile::discovered(Reliability::BestEffort, Durability::Volatile);
+        let rel = QosProfile::discovered(Reliability::Reliable, Durability::Volatile);
+        let hash = format!("typehash=RIHS01_{};", "ab".repeat(32));
+        let writers = [
+            (
+                "rt/camera/image_raw",
+                "sensor_msgs::msg::dds_::Image_",
+                be,
+                &b""[..],
+            ),
+            (
+                "rt/clock",
+                "rosgraph_msgs::msg::dds_::Clock_",
+                rel,
+                &b""[..],
+            ),
+            (
+                "rt/clock",
+                "rosgraph_msgs::msg::dds_::Clock_",
+                be,
+                hash.as_bytes(),
+            ),
+            (
+                "rt/clock",
+                "builtin_interfaces::msg::dds_::Time_",
+                rel,
+                &b""[..],
+            ),
+            (
+                "rq/node/get_parametersRequest",
+                "x::srv::dds_::A_",
+                rel,
+                &b""[..],
+            ),
+            (
+                "ros_discovery_info",
+                "rmw_dds_common::msg::dds_::X_",
+                rel,
+                &b""[..],
+            ),
+        ];
+        let topics = group_publishers(writers.iter().map(|(a, b, q, u)| (*a, *b, *q, *u)));
+        assert_eq!(topics.len(), 2);
+        assert_eq!(topics[0].name, "/camera/image_raw");
+        assert_eq!(topics[0].offered, vec![be]);
+        let clock = &topics[1];
+        assert_eq!(clock.name, "/clock");
+        assert_eq!(clock.dds_type, "rosgraph_msgs::msg::dds_::Clock_");
+        assert_eq!(clock.offered, vec![rel, be]);
+        assert_eq!(clock.type_hash, format!("RIHS01_{}", "ab".repeat(32)));
+        assert_eq!(
+            clock.other_types,
+            vec!["builtin_interfaces::msg::dds_::Time_"]
+        );
+
+        let spec = topic_spec(clock);
+        assert_eq!(spec.type_name, "rosgraph_msgs/msg/Clock");
+        assert_eq!(spec.schema_encoding, "ros2msg");
+        // A known type's hash is computed, not taken from the announcement.
+        assert_eq!(
+            spec.type_hash,
+            "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"
+        );
+        let unknown = DiscoveredTopic {
+            name: "/counter".into(),
+            dds_type: "my_msgs::msg::dds_::Counter_".into(),
+            offered: vec![rel],
+            type_hash: String::new(),
+            other_types: vec![],
+        };
+        let spec = topic_spec(&unknown);
+        assert_eq!(spec.type_name, "my_msgs/msg/Counter");
+        assert_eq!(
+            (spec.schema_encoding.as_str(), spec.schema_text.as_str()),
+            ("", "")
+        );
+        assert_eq!(spec.type_hash, "");
+    }
+
+    #[test]
+    fn type_hash_in_user_data() {
+        let h = format!("RIHS01_{}", "0f".repeat(32));
+        assert_eq!(
+            type_hash_from_user_data(format!("typehash={h};").as_bytes()),
+            Some(h.clone())
+        );
+        assert_eq!(
+            type_hash_from_user_data(format!("a=b; typehash={h}").as_bytes()),
+            Some(h)
+        );
+        assert_eq!(type_hash_from_user_data(b"typehash=RIHS01_short;"), None);
+        assert_eq!(type_hash_from_user_data(&[0xff, 0xfe]), None);
+        assert_eq!(absolute_topic("a/b"), "/a/b");
+        assert_eq!(absolute_topic("/a"), "/a");
+    }
+}
