@@ -127,15 +127,19 @@ fn run() -> Result<()> {
             while let Some((img, arrived)) = waiting.front() {
                 let exposure = seconds(&img.header.stamp);
                 let pose_result = camera_pose_at(&cell.model, camera_frame, &history, exposure);
-                if let Err(JointHistoryError::InFuture { .. } | JointHistoryError::Empty) =
-                    pose_result
+                // The joint state after the exposure, or the first camera_info (published
+                // with the image, on its own topic), may still be on its way; wait for them
+                // up to 100 ms, and never hold more than four images: an image given up on
+                // is still published, as an invalid observation that says why.
+                let pose_pending = matches!(
+                    pose_result,
+                    Err(JointHistoryError::InFuture { .. } | JointHistoryError::Empty)
+                );
+                if (pose_pending || camera.is_none())
+                    && arrived.elapsed() < Duration::from_millis(100)
+                    && waiting.len() <= 4
                 {
-                    // The joint state after the exposure may still be on its way; wait for it
-                    // up to 100 ms, and never hold more than four images: an image given up on
-                    // is still published, as an invalid observation that says why.
-                    if arrived.elapsed() < Duration::from_millis(100) && waiting.len() <= 4 {
-                        break;
-                    }
+                    break;
                 }
                 let (img, arrived) = waiting.pop_front().expect("front exists");
                 let mut obs = EdgeObservation {

@@ -158,16 +158,18 @@ fn run() -> Result<()> {
                     // Points must be ordered by y for the prediction; drop what is not.
                     points.retain(|p| p.point.coords.iter().all(|v| v.is_finite()));
                     points.sort_by(|a, b| a.point.y.total_cmp(&b.point.y));
-                    // Replan this cycle from the state before its update.
-                    let (mut g, stamp) = match before.take() {
-                        Some(b) => b,
-                        None => (generator.clone(), Time::ZERO),
+                    // Replan this cycle from the state before its update; before the first
+                    // cycle, only take the observation in.
+                    let replan = before.take();
+                    let mut g = match &replan {
+                        Some((b, _)) => b.clone(),
+                        None => generator.clone(),
                     };
                     let (first, positions) = g.sample_steps(extra_steps + 2);
                     let ys: Vec<f64> = positions.iter().map(|p| p.y).collect();
                     predict_edge_x(&points, &ys, &config.prediction, &mut xs);
                     g.observe(first, &xs);
-                    if stamp != Time::ZERO {
+                    if let Some((_, stamp)) = replan {
                         before = Some((g.clone(), stamp));
                         let started = Instant::now();
                         let out = g.update();
