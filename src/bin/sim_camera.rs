@@ -110,10 +110,11 @@ fn run() -> Result<()> {
             }
             next_exposure = Some(exposure + period);
         } else if now > exposure + 0.1 {
-            // No joint state for 100 ms: skip the field.
-            skipped += 1;
+            // No joint state for 100 ms: skip the fields up to now.
+            let next = (now / period).ceil() * period;
+            skipped += (((next - exposure) / period).round() as u64).max(1);
             last_problem = "no joint states: not exposing".into();
-            next_exposure = Some((now / period).ceil() * period);
+            next_exposure = Some(next);
         }
         let wall = Instant::now();
         if wall >= next_diag {

@@ -16,6 +16,9 @@ Run by tests/bag_python.rs through scripts/venv-python:
     bag_check.py typehash MSG_FILE OUT_DIR
         Runs the Jazzy rosidl generator (rosidl_adapter + rosidl_generator_type_description)
         on an edge_servo .msg and prints the RIHS01 hash of its type description JSON.
+    bag_check.py summary BAG_DIR
+        Decodes every message with mcap-ros2-support and with rosbags and prints, per reader,
+        each message's topic, log time and header stamp as JSON.
 
 Exit status 0 when all checks pass; failures are printed one per line.
 """
@@ -298,8 +301,36 @@ def typehash(msg_file: str, out_dir: str) -> None:
     print('HASH', description['type_hashes'][0]['hash_string'])
 
 
+def summary(bag_dir: str) -> None:
+    """Decodes every message of a bag with both readers; prints, per reader, each message's
+    topic, log time and header stamp (ns, or null) as one JSON object."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    def stamp(msg):
+        header = getattr(msg, 'header', None)
+        if header is None:
+            return None
+        return header.stamp.sec * 10**9 + header.stamp.nanosec
+
+    bag = pathlib.Path(bag_dir)
+    out = {'mcap_ros2': [], 'rosbags': []}
+    for mcap_path in sorted(bag.glob('*.mcap')):
+        with mcap_path.open('rb') as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+                out['mcap_ros2'].append([channel.topic, message.log_time, stamp(decoded)])
+    with AnyReader([bag]) as reader:
+        for connection, log_time, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            out['rosbags'].append([connection.topic, log_time, stamp(msg)])
+    print(json.dumps(out))
+
+
 def main(argv: list[str]) -> int:
-    commands = {'read': (read, 2), 'write': (write, 4), 'typehash': (typehash, 2)}
+    commands = {'read': (read, 2), 'write': (write, 4), 'typehash': (typehash, 2),
+                'summary': (summary, 1)}
     if len(argv) < 2 or argv[1] not in commands or len(argv) - 2 != commands[argv[1]][1]:
         print(__doc__, file=sys.stderr)
         return 2
