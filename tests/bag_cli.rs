@@ -15,6 +15,8 @@ use edge_servo::bag::{BagReader, METADATA_FILE};
 use edge_servo::ros::msg::{DiagnosticArray, Image, JointState};
 use serde_json::Value;
 
+mod common;
+
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// The tests on DDS run one at a time: two cameras and two recorders at 14 MiB/s each on a
 /// two-core machine measure the machine, not the recorder.
@@ -131,47 +133,6 @@ fn gaps(stamps: &[i64], period_ns: i64) -> Vec<(i64, i64)> {
         .collect()
 }
 
-/// The bag as mcap-ros2-support and rosbags decode it agrees with ours: each message's topic,
-/// log time and header stamp.
-fn python_readers_agree(bag: &Path) {
-    let reader = BagReader::open(bag).unwrap();
-    let ours: Vec<Value> = reader
-        .messages()
-        .map(|m| m.unwrap())
-        .map(|m| {
-            let stamp = match m.topic.type_name.as_str() {
-                "sensor_msgs/msg/Image" => {
-                    Value::from(m.decode::<Image>().unwrap().header.stamp.to_nanos())
-                }
-                "sensor_msgs/msg/JointState" => {
-                    Value::from(m.decode::<JointState>().unwrap().header.stamp.to_nanos())
-                }
-                _ => Value::Null,
-            };
-            serde_json::json!([m.topic.name, m.log_time_ns, stamp])
-        })
-        .collect();
-    let out = run(python(0, "bag_check.py").arg("summary").arg(bag));
-    let theirs: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
-    for reader in ["mcap_ros2", "rosbags"] {
-        let got = theirs[reader].as_array().unwrap();
-        assert_eq!(got.len(), ours.len(), "{reader}: message count");
-        let mut sorted_ours = ours.clone();
-        let mut sorted_got = got.clone();
-        // Same log time on two topics: the readers may order them differently.
-        let key = |v: &Value| (v[1].as_u64().unwrap(), v[0].as_str().unwrap().to_owned());
-        sorted_ours.sort_by_key(key);
-        sorted_got.sort_by_key(key);
-        for (o, g) in sorted_ours.iter().zip(&sorted_got) {
-            assert_eq!(o[0], g[0], "{reader}");
-            assert_eq!(o[1], g[1], "{reader}");
-            if !o[2].is_null() {
-                assert_eq!(o[2], g[2], "{reader}: stamp of {o}");
-            }
-        }
-    }
-}
-
 /// Fields the camera skipped (no joint state for 100 ms: a starved machine) while the bag
 /// recorded, from its `/diagnostics` in the bag.
 fn fields_skipped(reader: &BagReader) -> u64 {
@@ -248,7 +209,7 @@ fn record_keeps_up_with_images_and_joint_states_and_closes_the_bag_on_sigint() {
         info.contains("Topic: /camera/image_raw | Type: sensor_msgs/msg/Image"),
         "{info}"
     );
-    python_readers_agree(&bag);
+    common::python_readers_agree(&bag);
 }
 
 #[test]
@@ -301,7 +262,7 @@ fn a_killed_recorder_leaves_a_bag_that_reads_to_its_last_chunk_and_repairs() {
         )),
         "{info}"
     );
-    python_readers_agree(&bag);
+    common::python_readers_agree(&bag);
 }
 
 /// A bag written by rosbags (version, compression, with metadata.yaml or not) played with

@@ -19,6 +19,8 @@ use std::time::Duration;
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::{EdgeObservation, JointTrajectory};
 
+mod common;
+
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 const DOMAIN: &str = "176";
 
@@ -231,6 +233,10 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
     replay(&out);
     let sample = Path::new(ROOT).join("bags/sample");
     let expected = Path::new(ROOT).join("bags/sample_expected");
+    // The sample, the expected and the replayed bag decode in the Python readers too.
+    for bag in [&sample, &expected, &out] {
+        common::python_readers_agree(bag);
+    }
     let (got_edges, got_trajectories) = (edges(&out), trajectories(&out));
     let mut results = Vec::new();
     for (what, reference) in [("expected", &expected), ("simulate", &sample)] {

@@ -1,0 +1,63 @@
+//! What several integration tests share.
+
+use std::path::Path;
+use std::process::Command;
+
+use edge_servo::bag::BagReader;
+use edge_servo::ros::msg::{Image, JointState};
+use serde_json::Value;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The bag as mcap-ros2-support and rosbags decode it agrees with ours: each message's topic,
+/// log time and header stamp.
+pub fn python_readers_agree(bag: &Path) {
+    let reader = BagReader::open(bag).unwrap();
+    let ours: Vec<Value> = reader
+        .messages()
+        .map(|m| m.unwrap())
+        .map(|m| {
+            let stamp = match m.topic.type_name.as_str() {
+                "sensor_msgs/msg/Image" => {
+                    Value::from(m.decode::<Image>().unwrap().header.stamp.to_nanos())
+                }
+                "sensor_msgs/msg/JointState" => {
+                    Value::from(m.decode::<JointState>().unwrap().header.stamp.to_nanos())
+                }
+                _ => Value::Null,
+            };
+            serde_json::json!([m.topic.name, m.log_time_ns, stamp])
+        })
+        .collect();
+    let out = Command::new(format!("{ROOT}/scripts/venv-python"))
+        .arg(format!("{ROOT}/tests/python/bag_check.py"))
+        .arg("summary")
+        .arg(bag)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "bag_check.py summary {}:\n{stdout}\n{}",
+        bag.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let theirs: Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    for reader in ["mcap_ros2", "rosbags"] {
+        let got = theirs[reader].as_array().unwrap();
+        assert_eq!(got.len(), ours.len(), "{reader}: message count");
+        let mut sorted_ours = ours.clone();
+        let mut sorted_got = got.clone();
+        // Same log time on two topics: the readers may order them differently.
+        let key = |v: &Value| (v[1].as_u64().unwrap(), v[0].as_str().unwrap().to_owned());
+        sorted_ours.sort_by_key(key);
+        sorted_got.sort_by_key(key);
+        for (o, g) in sorted_ours.iter().zip(&sorted_got) {
+            assert_eq!(o[0], g[0], "{reader}");
+            assert_eq!(o[1], g[1], "{reader}");
+            if !o[2].is_null() {
+                assert_eq!(o[2], g[2], "{reader}: stamp of {o}");
+            }
+        }
+    }
+}
