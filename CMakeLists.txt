@@ -39,6 +39,21 @@ if(NOT EDGE_SERVO_CARGO)
     "distribution's cargo) and put cargo on PATH, or pass -DEDGE_SERVO_CARGO=/path/to/cargo.")
 endif()
 
+# Cargo.toml's rust-version; distribution packages of cargo are often older (Ubuntu Noble's
+# `cargo`, what rosdep installs for the `cargo` key, is 1.75).
+set(EDGE_SERVO_MIN_RUST 1.88)
+execute_process(COMMAND "${EDGE_SERVO_CARGO}" --version
+  OUTPUT_VARIABLE EDGE_SERVO_CARGO_VERSION OUTPUT_STRIP_TRAILING_WHITESPACE
+  RESULT_VARIABLE EDGE_SERVO_CARGO_RC)
+string(REGEX MATCH "[0-9]+\\.[0-9]+(\\.[0-9]+)?" EDGE_SERVO_CARGO_V "${EDGE_SERVO_CARGO_VERSION}")
+if(NOT EDGE_SERVO_CARGO_RC EQUAL 0 OR EDGE_SERVO_CARGO_V VERSION_LESS EDGE_SERVO_MIN_RUST)
+  message(FATAL_ERROR
+    "edge_servo: needs cargo ${EDGE_SERVO_MIN_RUST} or newer, found '${EDGE_SERVO_CARGO_VERSION}' "
+    "(${EDGE_SERVO_CARGO}). Install a current toolchain with rustup (https://rustup.rs) and put "
+    "~/.cargo/bin first on PATH, or pass -DEDGE_SERVO_CARGO=/path/to/cargo. The first build "
+    "downloads the crates from crates.io (`cargo fetch` beforehand for an offline build).")
+endif()
+
 if(NOT EDGE_SERVO_CARGO_TARGET_DIR)
   if(NOT "$ENV{CARGO_TARGET_DIR}" STREQUAL "")
     set(EDGE_SERVO_CARGO_TARGET_DIR "$ENV{CARGO_TARGET_DIR}")

@@ -50,7 +50,7 @@ PIDS+=($!)
     /edge_servo/edge /edge_servo/desired_trajectory &
 RECORD=$!
 sleep 2
-"$BIN/edge_servo" play bags/sample --clock --wait-for-subscribers 10 \
+"$BIN/edge_servo" play bags/sample --clock --wait-for-subscribers=10 \
     --topics /joint_states /camera/image_raw /camera/camera_info
 sleep 1
 kill -INT "$RECORD"

@@ -309,7 +309,7 @@ fn play_into_rclpy(
     let report = run(command("edge_servo", domain)
         .arg("play")
         .arg(&bag)
-        .args(["--wait-for-subscribers", "10"])
+        .arg("--wait-for-subscribers=10")
         .args(args));
     let out = peer.wait_with_output().unwrap();
     assert!(out.status.success());

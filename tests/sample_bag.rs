@@ -89,8 +89,7 @@ fn replay(out: &Path) {
         .arg(Path::new(ROOT).join("bags/sample"))
         .args([
             "--clock",
-            "--wait-for-subscribers",
-            "10",
+            "--wait-for-subscribers=10",
             "--quiet",
             "--topics",
         ])

@@ -58,7 +58,7 @@ enum Command {
     Info(InfoArgs),
     /// Complete a bag whose recorder was killed: rebuild each damaged file from its complete
     /// chunks (the original is kept as <file>.damaged) and write metadata.yaml.
-    Repair(InfoArgs),
+    Repair(RepairArgs),
 }
 
 #[derive(Args)]
@@ -91,9 +91,9 @@ struct PlayArgs {
     /// Start over at the end, until Ctrl-C.
     #[arg(long = "loop")]
     looped: bool,
-    /// Publish /clock (rosgraph_msgs/msg/Clock) in the bag's time at HZ (default 100) and
-    /// before every message, for nodes run with -p use_sim_time:=true.
-    #[arg(long, value_name = "HZ", num_args = 0..=1, default_missing_value = "100")]
+    /// Publish /clock (rosgraph_msgs/msg/Clock) in the bag's time at HZ (--clock=HZ, default
+    /// 100) and before every message, for nodes run with -p use_sim_time:=true.
+    #[arg(long, value_name = "HZ", num_args = 0..=1, default_missing_value = "100", require_equals = true)]
     clock: Option<f64>,
     /// Play only these topics.
     #[arg(long, value_name = "TOPIC", num_args = 1..)]
@@ -105,12 +105,19 @@ struct PlayArgs {
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     delay: f64,
     /// Before starting, wait until every played topic has a subscriber, at most S seconds
-    /// (default 10).
-    #[arg(long, value_name = "S", num_args = 0..=1, default_missing_value = "10")]
+    /// (--wait-for-subscribers=S, default 10).
+    #[arg(long, value_name = "S", num_args = 0..=1, default_missing_value = "10", require_equals = true)]
     wait_for_subscribers: Option<f64>,
     /// Print only the report at the end.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Args)]
+struct RepairArgs {
+    /// The bag directory (its .mcap files and metadata.yaml are rewritten there).
+    #[arg(value_name = "DIR")]
+    bag: PathBuf,
 }
 
 #[derive(Args)]
@@ -389,12 +396,14 @@ fn play(args: PlayArgs) -> Result<()> {
         .iter()
         .map(|r| play::parse_remap(r))
         .collect::<Result<Vec<_>, _>>()?;
-    if !(args.delay.is_finite() && args.delay >= 0.0) {
-        anyhow::bail!("--delay {}: expected seconds >= 0", args.delay);
+    if !(args.delay.is_finite() && (0.0..=1e6).contains(&args.delay)) {
+        anyhow::bail!("--delay {}: expected seconds from 0 to 1e6", args.delay);
     }
     let wait = match args.wait_for_subscribers {
-        Some(s) if s.is_finite() && s >= 0.0 => Some(std::time::Duration::from_secs_f64(s)),
-        Some(s) => anyhow::bail!("--wait-for-subscribers {s}: expected seconds >= 0"),
+        Some(s) if s.is_finite() && (0.0..=1e6).contains(&s) => {
+            Some(std::time::Duration::from_secs_f64(s))
+        }
+        Some(s) => anyhow::bail!("--wait-for-subscribers {s}: expected seconds from 0 to 1e6"),
         None => None,
     };
     let options = PlayOptions {
@@ -483,7 +492,7 @@ fn play(args: PlayArgs) -> Result<()> {
     Ok(())
 }
 
-fn repair(args: InfoArgs) -> Result<()> {
+fn repair(args: RepairArgs) -> Result<()> {
     let report = edge_servo::bag::repair(&args.bag)
         .with_context(|| format!("repairing {}", args.bag.display()))?;
     for f in &report.files {

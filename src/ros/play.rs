@@ -249,6 +249,14 @@ impl Dds {
 
     /// Leaves the graph cleanly: writers, node, a grace for the last samples, participant.
     fn shutdown(mut self, played: Vec<Played>) {
+        // The last messages of reliable topics reach their readers (repairs included), up to
+        // 2 s in all.
+        let give_up = Instant::now() + Duration::from_secs(2);
+        for p in played.iter().filter(|p| p.qos.is_reliable()) {
+            for w in p.writers.values() {
+                w.wait_for_acknowledgments(give_up.saturating_duration_since(Instant::now()));
+            }
+        }
         drop(played);
         self.clock = None;
         drop(self.node.take());
@@ -265,16 +273,16 @@ pub fn play(
     running: &AtomicBool,
     events: &mut dyn FnMut(PlayEvent),
 ) -> Result<PlayReport, PlayError> {
-    if !(options.rate.is_finite() && options.rate > 0.0) {
+    if !(options.rate.is_finite() && (1e-6..=1e6).contains(&options.rate)) {
         return Err(PlayError::Options(format!(
-            "--rate {} must be a positive number",
+            "--rate {} must be a positive number from 1e-6 to 1e6",
             options.rate
         )));
     }
     if let Some(hz) = options.clock_hz {
-        if !(hz.is_finite() && hz > 0.0 && hz <= 10_000.0) {
+        if !(hz.is_finite() && (0.01..=10_000.0).contains(&hz)) {
             return Err(PlayError::Options(format!(
-                "--clock {hz}: the clock rate must be in (0, 10000] Hz"
+                "--clock {hz}: the clock rate must be from 0.01 to 10000 Hz"
             )));
         }
     }
@@ -343,8 +351,19 @@ pub fn play(
             topic: info.name.clone(),
             reason,
         };
-        let dds_name = raw::dds_topic_name(&published_as).map_err(|e| topic_err(e.to_string()))?;
-        let dds_type = raw::dds_type_name(&info.type_name).map_err(|e| topic_err(e.to_string()))?;
+        // A topic or type that is not a ROS name (another tool's bag) is skipped, not fatal.
+        let names = raw::dds_topic_name(&published_as)
+            .and_then(|topic| Ok((topic, raw::dds_type_name(&info.type_name)?)));
+        let (dds_name, dds_type) = match names {
+            Ok(n) => n,
+            Err(e) => {
+                events(PlayEvent::Warning(format!(
+                    "{}: {e}; not played",
+                    info.name
+                )));
+                continue;
+            }
+        };
         let qos = raw::writer_qos(&info.offered_qos_profiles);
         let dds_topic = participant
             .create_topic(dds_name, dds_type, &qos, TopicKind::NoKey)
@@ -370,6 +389,24 @@ pub fn play(
             dds_topic,
             writers,
             count: 0,
+        });
+    }
+
+    if played.is_empty() {
+        events(PlayEvent::Warning(
+            "no topic of the bag to play (see --topics)".into(),
+        ));
+        dds.shutdown(played);
+        return Ok(PlayReport {
+            published: Vec::new(),
+            failed: 0,
+            skipped: 0,
+            clock_messages: 0,
+            loops: 0,
+            timing: None,
+            wall_s: 0.0,
+            bag_s: (last - first) as f64 * 1e-9,
+            interrupted: false,
         });
     }
 
@@ -515,8 +552,12 @@ pub fn play(
         if !options.looped || !running.load(Ordering::SeqCst) {
             break;
         }
-        // The next loop starts where this one ended.
-        schedule.start = schedule.deadline(last).max(Instant::now());
+        // The next loop starts where this one ended (a bag of one instant: 10 ms later, so a
+        // loop never spins).
+        schedule.start = schedule
+            .deadline(last)
+            .max(Instant::now())
+            .max(schedule.start + Duration::from_millis(10));
     }
     let wall_s = wall_start.elapsed().as_secs_f64();
     let published = played

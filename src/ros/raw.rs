@@ -219,6 +219,22 @@ impl RawWriter {
         })
     }
 
+    /// Waits until every matched reliable reader has acknowledged what was written, at most
+    /// `max_wait`; false if some did not in time.
+    pub fn wait_for_acknowledgments(&self, max_wait: std::time::Duration) -> bool {
+        let acked = match self {
+            RawWriter::CdrLe(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::CdrBe(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::Cdr2Le(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::Cdr2Be(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::Xcdr2Le(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::Xcdr2Be(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::DCdr2Le(w) => w.wait_for_acknowledgments(max_wait),
+            RawWriter::DCdr2Be(w) => w.wait_for_acknowledgments(max_wait),
+        };
+        acked.unwrap_or(false)
+    }
+
     /// Publishes one message (its payload, in this writer's encoding), stamped now.
     pub fn write(&self, message: RawCdr) -> Result<(), String> {
         let now = Some(Timestamp::now());
@@ -239,14 +255,21 @@ impl RawWriter {
 pub fn timestamp_nanos(t: Timestamp) -> u64 {
     let ticks = t.to_ticks();
     let (seconds, fraction) = (ticks >> 32, ticks & 0xFFFF_FFFF);
-    seconds * 1_000_000_000 + ((fraction * 1_000_000_000) >> 32)
+    // Rounded to the nearest nanosecond.
+    seconds * 1_000_000_000 + ((fraction * 1_000_000_000 + (1 << 31)) >> 32)
 }
 
 fn rmw_duration(d: DdsDuration) -> RmwDuration {
     if d == DdsDuration::INFINITE {
         return RmwDuration::INFINITE;
     }
-    let nanos = d.to_nanoseconds().max(0) as u64;
+    // DDS durations are 2^-32 s ticks, truncated both ways (20 ms comes back as 19.999999
+    // ms): take the next nanosecond when it is the same duration.
+    let mut nanos = d.to_nanoseconds().max(0);
+    if DdsDuration::from_nanos(nanos + 1) == d {
+        nanos += 1;
+    }
+    let nanos = nanos as u64;
     RmwDuration {
         sec: nanos / 1_000_000_000,
         nsec: nanos % 1_000_000_000,
@@ -307,9 +330,10 @@ pub fn offered_profile(
     p
 }
 
-/// Samples a raw reader's cache keeps before the oldest unread ones are dropped: 20 s of
-/// images at 50 Hz, so a recorder busy writing for a moment loses nothing.
-pub const READER_DEPTH: i32 = 1000;
+/// Samples a raw reader's cache keeps (RustDDS keeps the newest this many whether taken or not,
+/// so this bounds the memory: 4 s of 640 x 480 images at 50 Hz, 60 MB). The recorder takes
+/// them every 20 ms at most; a disk stalling for longer than 4 s loses the oldest.
+pub const READER_DEPTH: i32 = 200;
 
 /// The QoS a recorder subscribes with to publishers offering `offered`, as rosbag2 does:
 /// reliable if every publisher is, transient local if every publisher is (so a reliable or
@@ -343,14 +367,15 @@ pub fn reader_qos(offered: &[QosProfile]) -> QosPolicies {
 }
 
 /// The QoS a player publishes a recorded topic with, as `ros2 bag play` adapts it to the
-/// recorded offers: reliable unless a recorded publisher was best effort, transient local if
-/// all were, the deepest recorded history (10 when none is known). No recorded profile:
+/// recorded offers: best effort if every recorded publisher was (a best-effort writer never
+/// matches a reliable reader, so mixed offers play reliable), transient local if all were, the deepest recorded history (10 when none is known). No recorded profile:
 /// reliable, volatile, keep last 10 (rclcpp's default). A reliable writer never blocks the
 /// player: when a reader stops acknowledging, writing fails at once.
 pub fn writer_qos(recorded: &[QosProfile]) -> QosPolicies {
-    let best_effort = recorded
-        .iter()
-        .any(|p| p.reliability == Reliability::BestEffort);
+    let best_effort = !recorded.is_empty()
+        && recorded
+            .iter()
+            .all(|p| p.reliability == Reliability::BestEffort);
     let transient = !recorded.is_empty()
         && recorded
             .iter()
@@ -478,6 +503,8 @@ mod tests {
         assert!(writer_qos(&[]).is_reliable());
         assert!(writer_qos(&[]).is_volatile());
         assert!(!writer_qos(&[be]).is_reliable());
+        // Mixed offers play reliable, as rosbag2 falls back to its default.
+        assert!(writer_qos(&[be, rel]).is_reliable());
         assert!(writer_qos(&[latched]).durability() == Some(policy::Durability::TransientLocal));
         let deep = QosProfile {
             history: History::KeepLast,

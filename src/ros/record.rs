@@ -201,7 +201,11 @@ pub fn topic_spec(d: &DiscoveredTopic) -> TopicSpec {
     let type_name = raw::ros_type_name(&d.dds_type).unwrap_or_else(|| d.dds_type.clone());
     let (schema_encoding, schema_text, type_hash) =
         match (schema_text_of(&type_name), type_hash_of(&type_name)) {
-            (Ok(text), Ok(hash)) => ("ros2msg".to_owned(), text, hash),
+            // Unless a publisher announces another hash: another version of the type, whose
+            // definition we do not have.
+            (Ok(text), Ok(hash)) if d.type_hash.is_empty() || d.type_hash == hash => {
+                ("ros2msg".to_owned(), text, hash)
+            }
             _ => (String::new(), String::new(), d.type_hash.clone()),
         };
     TopicSpec {
@@ -265,14 +269,7 @@ pub fn record(
     events: &mut dyn FnMut(RecordEvent),
 ) -> Result<RecordReport, RecordError> {
     let wanted: Vec<String> = options.topics.iter().map(|t| absolute_topic(t)).collect();
-    let mut writer = BagWriter::create(
-        &options.out,
-        BagWriterOptions {
-            compression: options.compression,
-            ros_distro: ros_distro(),
-            ..BagWriterOptions::default()
-        },
-    )?;
+    // DDS first: a recorder that cannot join the domain leaves no empty bag behind.
     let ctx = crate::ros::node::make_context().map_err(|e| RecordError::Dds(format!("{e:#}")))?;
     // A node, so that the recorder shows in the ROS graph (`ros2 node list`).
     let node = ctx
@@ -283,6 +280,14 @@ pub fn record(
                 .start_parameter_services(false),
         )
         .map_err(|e| RecordError::Dds(format!("the recorder node: {e:?}")))?;
+    let mut writer = BagWriter::create(
+        &options.out,
+        BagWriterOptions {
+            compression: options.compression,
+            ros_distro: ros_distro(),
+            ..BagWriterOptions::default()
+        },
+    )?;
     let participant = ctx.domain_participant();
     let subscriber: Subscriber = participant
         .create_subscriber(&QosPolicyBuilder::new().build())
@@ -323,6 +328,13 @@ pub fn record(
                         )));
                     }
                     let spec = topic_spec(&d);
+                    if spec.schema_text.is_empty() && schema_text_of(&spec.type_name).is_ok() {
+                        events(RecordEvent::Warning(format!(
+                            "{}: publishers announce {} for {}, which is not the Jazzy type's \
+                             hash: recorded without a schema",
+                            d.name, d.type_hash, spec.type_name
+                        )));
+                    }
                     let qos = raw::reader_qos(&d.offered);
                     let dds_name = match raw::dds_topic_name(&d.name) {
                         Ok(n) => n,
@@ -498,14 +510,24 @@ mod tests {
             vec!["builtin_interfaces::msg::dds_::Time_"]
         );
 
+        // A publisher announcing another hash than the Jazzy type's: no schema, its hash.
         let spec = topic_spec(clock);
         assert_eq!(spec.type_name, "rosgraph_msgs/msg/Clock");
-        assert_eq!(spec.schema_encoding, "ros2msg");
-        // A known type's hash is computed, not taken from the announcement.
         assert_eq!(
-            spec.type_hash,
-            "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"
+            (spec.schema_encoding.as_str(), spec.schema_text.as_str()),
+            ("", "")
         );
+        assert_eq!(spec.type_hash, clock.type_hash);
+        // Announcing none or the same: the full schema and the computed hash.
+        let jazzy = "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564";
+        for announced in ["", jazzy] {
+            let spec = topic_spec(&DiscoveredTopic {
+                type_hash: announced.into(),
+                ..clock.clone()
+            });
+            assert_eq!(spec.schema_encoding, "ros2msg");
+            assert_eq!(spec.type_hash, jazzy);
+        }
         let unknown = DiscoveredTopic {
             name: "/counter".into(),
             dds_type: "my_msgs::msg::dds_::Counter_".into(),
