@@ -175,6 +175,8 @@ fn record_keeps_up_with_images_and_joint_states_and_closes_the_bag_on_sigint() {
     assert!(out.status.success(), "{report}\n{}", text(&out.stderr));
     eprintln!("{report}");
 
+    // No gap in any publisher's sequence numbers.
+    assert!(report.contains("; 0 lost"), "{report}");
     let reader = BagReader::open(&bag).unwrap();
     assert!(reader.is_complete(), "{:?}", reader.damage());
     assert!(bag.join(METADATA_FILE).is_file());

@@ -375,15 +375,24 @@ fn record(args: RecordArgs) -> Result<()> {
     .with_context(|| format!("recording into {}", args.out.display()))?;
     let mib = report.bytes() as f64 / (1024.0 * 1024.0);
     println!(
-        "recorded {} messages ({mib:.1} MiB) on {} topics in {:.1} s ({:.1} MiB/s) into {}",
+        "recorded {} messages ({mib:.1} MiB) on {} topics in {:.1} s ({:.1} MiB/s) into {}; {} lost",
         report.messages(),
         report.topics.len(),
         report.wall_s,
         mib / report.wall_s.max(1e-9),
-        args.out.display()
+        args.out.display(),
+        report.lost()
     );
     for t in &report.topics {
-        println!("  {}: {} messages ({})", t.name, t.messages, t.type_name);
+        let lost = if t.lost > 0 {
+            format!(", {} lost", t.lost)
+        } else {
+            String::new()
+        };
+        println!(
+            "  {}: {} messages ({}{lost})",
+            t.name, t.messages, t.type_name
+        );
     }
     Ok(())
 }

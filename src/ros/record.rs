@@ -93,6 +93,10 @@ pub struct TopicReport {
     pub type_name: String,
     pub messages: u64,
     pub bytes: u64,
+    /// Messages a publisher sent after its first recorded one that never reached the bag
+    /// (gaps in its sequence numbers: lost on the network or dropped from a full reader
+    /// cache).
+    pub lost: u64,
 }
 
 /// What a recording wrote.
@@ -114,6 +118,11 @@ impl RecordReport {
     pub fn bytes(&self) -> u64 {
         self.topics.iter().map(|t| t.bytes).sum()
     }
+
+    /// Messages lost between publishers and the bag.
+    pub fn lost(&self) -> u64 {
+        self.topics.iter().map(|t| t.lost).sum()
+    }
 }
 
 /// One recorded topic.
@@ -121,6 +130,8 @@ struct Recorded {
     report: TopicReport,
     id: TopicId,
     reader: SimpleDataReader<RawCdr, RawDeserializer>,
+    /// The newest sequence number seen of each publisher.
+    newest: HashMap<ros2_client::dds::rustdds::GUID, i64>,
 }
 
 /// A topic seen in discovery: its type and the profiles its publishers offer.
@@ -376,9 +387,11 @@ pub fn record(
                             type_name: spec.type_name,
                             messages: 0,
                             bytes: 0,
+                            lost: 0,
                         },
                         id,
                         reader,
+                        newest: HashMap::new(),
                     });
                 }
             }
@@ -433,6 +446,10 @@ fn drain(recorded: &mut [Recorded], writer: &mut BagWriter) -> Result<u64, Recor
                     let log = raw::timestamp_nanos(sample.receive_instant);
                     let log = if log == 0 { now_ns() } else { log };
                     let publish = sample.source_timestamp().map_or(log, raw::timestamp_nanos);
+                    let sn = i64::from(sample.sequence_number);
+                    if let Some(newest) = r.newest.insert(sample.writer_guid, sn) {
+                        r.report.lost += (sn - newest - 1).max(0) as u64;
+                    }
                     let message = sample.into_value();
                     writer.write(r.id, log, publish, &message.data)?;
                     r.report.messages += 1;
