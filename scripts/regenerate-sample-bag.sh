@@ -9,7 +9,7 @@
 #                          (/edge_servo/edge, /edge_servo/desired_trajectory) when the camera and
 #                          the joint states of bags/sample are played into them over DDS with
 #                          /clock (`edge_servo play --clock`, nodes with use_sim_time), recorded
-#                          with `edge_servo record`
+#                          with `edge_servo record --use-sim-time` (log times in the bag's time)
 #
 #   scripts/regenerate-sample-bag.sh
 #
@@ -46,7 +46,7 @@ echo "== bags/sample_expected: bags/sample played into edge_extractor and impeda
 PIDS+=($!)
 "$BIN/impedance_trajectory" --ros-args -p use_sim_time:=true 2>"$TMP/impedance_trajectory.log" &
 PIDS+=($!)
-"$BIN/edge_servo" record --quiet --compression zstd --out bags/sample_expected \
+"$BIN/edge_servo" record --quiet --compression zstd --use-sim-time --out bags/sample_expected \
     /edge_servo/edge /edge_servo/desired_trajectory &
 RECORD=$!
 sleep 2

@@ -79,6 +79,7 @@ fn replay(out: &Path) {
         command("edge_servo")
             .arg("record")
             .arg("--quiet")
+            .arg("--use-sim-time")
             .arg("--out")
             .arg(out)
             .args(["/edge_servo/edge", "/edge_servo/desired_trajectory"]),
@@ -232,6 +233,17 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
     replay(&out);
     let sample = Path::new(ROOT).join("bags/sample");
     let expected = Path::new(ROOT).join("bags/sample_expected");
+    // Recorded with --use-sim-time: log times are the bag's /clock, not the wall clock.
+    let end = BagReader::open(&sample).unwrap().end_time_ns().unwrap();
+    let replayed = BagReader::open(&out).unwrap();
+    for m in replayed.messages().map(|m| m.unwrap()) {
+        assert!(
+            m.log_time_ns <= end,
+            "log time {} after {end}",
+            m.log_time_ns
+        );
+    }
+    assert!(replayed.end_time_ns().unwrap() > end / 2);
     // The sample, the expected and the replayed bag decode in the Python readers too.
     for bag in [&sample, &expected, &out] {
         common::python_readers_agree(bag);

@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 1647715942
+    nanoseconds: 1632000000
   starting_time:
-    nanoseconds_since_epoch: 1797197859997076847
+    nanoseconds_since_epoch: 12000000
   message_count: 304
   topics_with_message_count:
     - topic_metadata:
@@ -58,9 +58,9 @@ rosbag2_bagfile_information:
   files:
     - path: sample_expected_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797197859997076847
+        nanoseconds_since_epoch: 12000000
       duration:
-        nanoseconds: 1647715942
+        nanoseconds: 1632000000
       message_count: 304
   custom_data: ~
   ros_distro: jazzy

@@ -128,16 +128,17 @@ fn run() -> Result<()> {
                 let exposure = seconds(&img.header.stamp);
                 let pose_result = camera_pose_at(&cell.model, camera_frame, &history, exposure);
                 // The joint state after the exposure, or the first camera_info (published
-                // with the image, on its own topic), may still be on its way; wait for them
-                // up to 100 ms, and never hold more than four images: an image given up on
-                // is still published, as an invalid observation that says why.
+                // with the image, on its own topic), may still be on its way (a reliable
+                // repair takes a heartbeat, ~100 ms in RustDDS); wait for them up to 250 ms
+                // and never hold more than twelve images: an image given up on is still
+                // published, as an invalid observation that says why.
                 let pose_pending = matches!(
                     pose_result,
                     Err(JointHistoryError::InFuture { .. } | JointHistoryError::Empty)
                 );
                 if (pose_pending || camera.is_none())
-                    && arrived.elapsed() < Duration::from_millis(100)
-                    && waiting.len() <= 4
+                    && arrived.elapsed() < Duration::from_millis(250)
+                    && waiting.len() <= 12
                 {
                     break;
                 }

@@ -75,6 +75,9 @@ struct RecordArgs {
     /// Chunk compression: none (rosbag2's default), zstd or lz4.
     #[arg(long, default_value = "none")]
     compression: String,
+    /// Log times from /clock (the bag of nodes on simulated time in that time).
+    #[arg(long)]
+    use_sim_time: bool,
     /// Print only the summary at the end.
     #[arg(long)]
     quiet: bool,
@@ -339,6 +342,7 @@ fn record(args: RecordArgs) -> Result<()> {
         topics: args.topics.clone(),
         include_hidden: args.include_hidden,
         compression: compression(&args.compression)?,
+        use_sim_time: args.use_sim_time,
         ..RecordOptions::new(&args.out)
     };
     if !args.quiet {

@@ -57,6 +57,10 @@ pub struct RecordOptions {
     pub compression: ChunkCompression,
     /// How often discovery is looked at for new topics.
     pub discovery_period: Duration,
+    /// Log times from the newest `/clock` (rosgraph_msgs/msg/Clock), as `ros2 bag record
+    /// --use-sim-time`: a bag of nodes run on simulated time, in that time. Messages before the
+    /// first clock are logged at 0.
+    pub use_sim_time: bool,
 }
 
 impl RecordOptions {
@@ -68,6 +72,7 @@ impl RecordOptions {
             include_hidden: false,
             compression: ChunkCompression::None,
             discovery_period: Duration::from_millis(200),
+            use_sim_time: false,
         }
     }
 }
@@ -304,6 +309,27 @@ pub fn record(
         .create_subscriber(&QosPolicyBuilder::new().build())
         .map_err(|e| RecordError::Dds(format!("a subscriber: {e}")))?;
     let mut poll = Poll::new().map_err(|e| RecordError::Dds(format!("a poll: {e}")))?;
+    // With sim time, a reader of /clock of its own (woken like the others, read first).
+    let mut clock = if options.use_sim_time {
+        let qos = raw::reader_qos(&[]);
+        let topic = participant
+            .create_topic(
+                "rt/clock".to_owned(),
+                "rosgraph_msgs::msg::dds_::Clock_".to_owned(),
+                &qos,
+                TopicKind::NoKey,
+            )
+            .map_err(|e| RecordError::Dds(format!("/clock: {e}")))?;
+        let mut reader = subscriber
+            .create_simple_datareader_no_key::<RawCdr, RawDeserializer>(&topic, Some(qos))
+            .map_err(|e| RecordError::Dds(format!("/clock: {e}")))?;
+        poll.registry()
+            .register(&mut reader, Token(1 << 30), Interest::READABLE)
+            .map_err(|e| RecordError::Dds(format!("polling /clock: {e}")))?;
+        Some(SimClock { reader, now_ns: 0 })
+    } else {
+        None
+    };
     let mut mio_events = Events::with_capacity(64);
     let mut recorded: Vec<Recorded> = Vec::new();
     let mut refused: HashMap<String, String> = HashMap::new();
@@ -404,7 +430,7 @@ pub fn record(
                 Err(e) => return Err(RecordError::Dds(format!("poll: {e}"))),
             }
             // Drain every reader: a notification may cover several samples or be missed.
-            let got = drain(&mut recorded, &mut writer)?;
+            let got = drain(&mut recorded, &mut writer, clock.as_mut())?;
             if got > 0 {
                 unflushed = true;
                 last_message = Instant::now();
@@ -413,7 +439,7 @@ pub fn record(
                 unflushed = false;
             }
         }
-        drain(&mut recorded, &mut writer)?;
+        drain(&mut recorded, &mut writer, clock.as_mut())?;
         Ok(())
     })();
 
@@ -435,8 +461,45 @@ pub fn record(
     })
 }
 
+/// The newest `/clock` a recorder with sim time has seen.
+struct SimClock {
+    reader: SimpleDataReader<RawCdr, RawDeserializer>,
+    now_ns: u64,
+}
+
+/// The time a serialized `rosgraph_msgs/msg/Clock` carries [ns]: CDR of builtin_interfaces/Time
+/// (int32 sec, uint32 nanosec) after the 4-byte encapsulation header, either byte order.
+pub fn clock_nanos(data: &[u8]) -> Option<u64> {
+    let body = data.get(4..12)?;
+    let (sec, nsec) = match data[..2] {
+        [0, 1] | [0, 0x11] | [0, 7] | [0, 9] => (
+            i32::from_le_bytes(body[..4].try_into().ok()?),
+            u32::from_le_bytes(body[4..].try_into().ok()?),
+        ),
+        [0, 0] | [0, 0x10] | [0, 6] | [0, 8] => (
+            i32::from_be_bytes(body[..4].try_into().ok()?),
+            u32::from_be_bytes(body[4..].try_into().ok()?),
+        ),
+        _ => return None,
+    };
+    (sec >= 0 && nsec < 1_000_000_000).then(|| sec as u64 * 1_000_000_000 + u64::from(nsec))
+}
+
 /// Writes what the readers have; the number of messages.
-fn drain(recorded: &mut [Recorded], writer: &mut BagWriter) -> Result<u64, RecordError> {
+fn drain(
+    recorded: &mut [Recorded],
+    writer: &mut BagWriter,
+    mut clock: Option<&mut SimClock>,
+) -> Result<u64, RecordError> {
+    if let Some(c) = clock.as_deref_mut() {
+        c.reader.drain_read_notifications();
+        while let Ok(Some(sample)) = c.reader.try_take_one() {
+            if let Some(t) = clock_nanos(&sample.into_value().data) {
+                c.now_ns = t;
+            }
+        }
+    }
+    let sim_now = clock.map(|c| c.now_ns);
     let mut n = 0;
     for r in recorded.iter_mut() {
         r.reader.drain_read_notifications();
@@ -444,7 +507,11 @@ fn drain(recorded: &mut [Recorded], writer: &mut BagWriter) -> Result<u64, Recor
             match r.reader.try_take_one() {
                 Ok(Some(sample)) => {
                     let log = raw::timestamp_nanos(sample.receive_instant);
-                    let log = if log == 0 { now_ns() } else { log };
+                    let log = match sim_now {
+                        Some(t) => t,
+                        None if log == 0 => now_ns(),
+                        None => log,
+                    };
                     let publish = sample.source_timestamp().map_or(log, raw::timestamp_nanos);
                     let sn = i64::from(sample.sequence_number);
                     if let Some(newest) = r.newest.insert(sample.writer_guid, sn) {
@@ -559,6 +626,25 @@ mod tests {
             ("", "")
         );
         assert_eq!(spec.type_hash, "");
+    }
+
+    #[test]
+    fn clock_messages() {
+        let le = [0, 1, 0, 0, 7, 0, 0, 0, 0x15, 0xcd, 0x5b, 0x07];
+        assert_eq!(clock_nanos(&le), Some(7_123_456_789));
+        let be = [0, 0, 0, 0, 0, 0, 0, 7, 0x07, 0x5b, 0xcd, 0x15];
+        assert_eq!(clock_nanos(&be), Some(7_123_456_789));
+        assert_eq!(clock_nanos(&le[..11]), None);
+        assert_eq!(clock_nanos(&[0, 3, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]), None);
+        // Negative seconds, nanoseconds out of range.
+        assert_eq!(
+            clock_nanos(&[0, 1, 0, 0, 0xff, 0xff, 0xff, 0xff, 0, 0, 0, 0]),
+            None
+        );
+        assert_eq!(
+            clock_nanos(&[0, 1, 0, 0, 0, 0, 0, 0, 0, 0xca, 0x9a, 0x3b]),
+            None
+        );
     }
 
     #[test]
