@@ -143,6 +143,21 @@ pub struct PlayReport {
 }
 
 impl PlayReport {
+    /// The report of a playback that published nothing, of a bag spanning `bag_s`.
+    fn nothing(bag_s: f64) -> Self {
+        PlayReport {
+            published: Vec::new(),
+            failed: 0,
+            skipped: 0,
+            clock_messages: 0,
+            loops: 0,
+            timing: None,
+            wall_s: 0.0,
+            bag_s,
+            interrupted: false,
+        }
+    }
+
     pub fn messages(&self) -> u64 {
         self.published.iter().map(|(_, n)| n).sum()
     }
@@ -308,19 +323,7 @@ pub fn play(
     };
     let (first, last) = match (reader.start_time_ns(), reader.end_time_ns()) {
         (Some(a), Some(b)) => (a, b),
-        _ => {
-            return Ok(PlayReport {
-                published: Vec::new(),
-                failed: 0,
-                skipped: 0,
-                clock_messages: 0,
-                loops: 0,
-                timing: None,
-                wall_s: 0.0,
-                bag_s: 0.0,
-                interrupted: false,
-            })
-        }
+        _ => return Ok(PlayReport::nothing(0.0)),
     };
 
     let dds = Dds::new(options.clock_hz.is_some())?;
@@ -397,17 +400,7 @@ pub fn play(
             "no topic of the bag to play (see --topics)".into(),
         ));
         dds.shutdown(played);
-        return Ok(PlayReport {
-            published: Vec::new(),
-            failed: 0,
-            skipped: 0,
-            clock_messages: 0,
-            loops: 0,
-            timing: None,
-            wall_s: 0.0,
-            bag_s: (last - first) as f64 * 1e-9,
-            interrupted: false,
-        });
+        return Ok(PlayReport::nothing((last - first) as f64 * 1e-9));
     }
 
     if let Some(timeout) = options.wait_for_subscribers {
