@@ -3,8 +3,11 @@
 //! path to the edge over time) and, for `edge_servo sweep`, mean edge distance against peak
 //! acceleration. Drawn with `plotters`; text needs a system font (fontconfig, e.g. DejaVu).
 
+use std::ops::Range;
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::metrics::{CycleSample, Metrics};
@@ -37,6 +40,34 @@ fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
 
 const GREEN: RGBColor = RGBColor(0, 150, 0);
 
+/// The chart of every plot: `root` filled white, a caption, a labelled mesh over `x` and `y`.
+fn chart<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+    (x, y): (Range<f64>, Range<f64>),
+    (x_desc, y_desc): (&str, &str),
+    e: &impl Fn(String) -> PlotError,
+) -> Result<
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    PlotError,
+> {
+    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)
+        .map_err(|x| e(x.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    Ok(chart)
+}
+
 /// Figure 7: x of the edge (red), the desired (black) and the actual path (dashed green),
 /// relative to the reference [mm], against y [m], every pass on top of each other.
 pub fn figure7(file: &Path, trace: &[CycleSample], title: &str) -> Result<(), PlotError> {
@@ -62,20 +93,13 @@ pub fn figure7(file: &Path, trace: &[CycleSample], title: &str) -> Result<(), Pl
     );
 
     let root = BitMapBackend::new(file, (1000, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(y0..y1, x0..x1)
-        .map_err(|x| e(x.to_string()))?;
-    chart
-        .configure_mesh()
-        .x_desc("y [m]")
-        .y_desc("x relative to the reference [mm]")
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
+    let mut chart = chart(
+        &root,
+        title,
+        (y0..y1, x0..x1),
+        ("y [m]", "x relative to the reference [mm]"),
+        &e,
+    )?;
     // Draw pass by pass so the back and forth lines do not join at the reversals.
     let passes = split_passes(&moving);
     for (i, pass) in passes.iter().enumerate() {
@@ -153,20 +177,13 @@ pub fn figure8(file: &Path, trace: &[CycleSample], title: &str) -> Result<(), Pl
     let (t0, t1) = range(desired.iter().map(|p| p.0), 0.0);
     let (v0, v1) = range(desired.iter().chain(&actual).map(|p| p.1), 0.08);
     let root = BitMapBackend::new(file, (1000, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(t0..t1, v0..v1)
-        .map_err(|x| e(x.to_string()))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("distance to the edge along x [mm]")
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
+    let mut chart = chart(
+        &root,
+        title,
+        (t0..t1, v0..v1),
+        ("t [s]", "distance to the edge along x [mm]"),
+        &e,
+    )?;
     chart
         .draw_series(LineSeries::new(desired, BLACK))
         .map_err(|x| e(x.to_string()))?
@@ -209,20 +226,16 @@ pub fn tradeoff(
     let (a0, a1) = range(pts.iter().map(|p| p.0).chain([0.0]).chain(limit), 0.1);
     let (d0, d1) = range(pts.iter().map(|p| p.1).chain([0.0]), 0.1);
     let root = BitMapBackend::new(file, (1000, 650)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(a0.max(0.0)..a1, d0.max(0.0)..d1)
-        .map_err(|x| e(x.to_string()))?;
-    chart
-        .configure_mesh()
-        .x_desc("peak desired acceleration along x [m/s^2]")
-        .y_desc("mean distance of the actual path to the edge [mm]")
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
+    let mut chart = chart(
+        &root,
+        title,
+        (a0.max(0.0)..a1, d0.max(0.0)..d1),
+        (
+            "peak desired acceleration along x [m/s^2]",
+            "mean distance of the actual path to the edge [mm]",
+        ),
+        &e,
+    )?;
     if let Some(limit) = limit {
         chart
             .draw_series(LineSeries::new(
