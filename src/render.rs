@@ -80,6 +80,25 @@ impl Default for RenderParams {
 }
 
 impl RenderParams {
+    /// The exposure of field `frame`: its random stream (seeded, one per frame; the gain is
+    /// drawn first, the noise after), the table grey level and the sheet-minus-table contrast
+    /// with the exposure gain applied.
+    fn exposure(&self, frame: u64) -> (ChaCha8Rng, f32, f32) {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(frame);
+        let gain = if self.exposure_jitter > 0.0 {
+            let g: f64 = rng.sample(StandardNormal);
+            (1.0 + self.exposure_jitter * g).clamp(0.5, 1.5)
+        } else {
+            1.0
+        } as f32;
+        (
+            rng,
+            self.light as f32 * gain,
+            (self.dark - self.light) as f32 * gain,
+        )
+    }
+
     /// Realistic imperfections of a standard monochrome camera: noise of 2.5 grey levels,
     /// blur of 0.6 px, exposure varying by 3 % between frames.
     pub fn realistic(seed: u64) -> Self {
@@ -286,16 +305,7 @@ impl Renderer {
         }
         self.rasterize(layout, pose);
         let p = &self.params;
-        let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
-        rng.set_stream(frame);
-        let gain = if p.exposure_jitter > 0.0 {
-            let g: f64 = rng.sample(StandardNormal);
-            (1.0 + p.exposure_jitter * g).clamp(0.5, 1.5)
-        } else {
-            1.0
-        } as f32;
-        let light = p.light as f32 * gain;
-        let contrast = (p.dark - p.light) as f32 * gain;
+        let (mut rng, light, contrast) = p.exposure(frame);
         let blurred = self.kernel.len() > 1;
         if blurred {
             self.blur();
@@ -1219,17 +1229,7 @@ mod tests {
         } else {
             cov.clone()
         };
-        let p = &r.params;
-        let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
-        rng.set_stream(frame);
-        let gain = if p.exposure_jitter > 0.0 {
-            let g: f64 = rng.sample(StandardNormal);
-            (1.0 + p.exposure_jitter * g).clamp(0.5, 1.5)
-        } else {
-            1.0
-        } as f32;
-        let light = p.light as f32 * gain;
-        let contrast = (p.dark - p.light) as f32 * gain;
+        let (_, light, contrast) = r.params.exposure(frame);
         let img = blurred
             .iter()
             .map(|&c| (light + contrast * c).round().clamp(0.0, 255.0) as u8)
