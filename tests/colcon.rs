@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use edge_servo::cell::CellConfig;
 use edge_servo::ros::interfaces::type_hash_of;
+use edge_servo::ros::launch::interrupt_all;
 use edge_servo::ros::msg::{EdgeObservation, Header, Point, Pose, Quaternion, Time};
 use edge_servo::ros::{msg_text, msgdef, RosMessage};
 use serde_json::Value;
@@ -147,23 +148,9 @@ impl NodeProcess {
 
     /// Stops the node with SIGINT; its exit code (None: it had to be killed).
     fn stop(&mut self) -> Option<i32> {
-        let mut child = self.child.take()?;
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        loop {
-            match child.try_wait() {
-                Ok(Some(s)) => return s.code(),
-                Ok(None) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(20))
-                }
-                _ => {
-                    let _ = child.kill();
-                    let _ = child.wait();
-                    return None;
-                }
-            }
-        }
+        let child = self.child.take()?;
+        let stopped = interrupt_all(vec![(self.name.clone(), child)], Duration::from_secs(5));
+        stopped.into_iter().next().and_then(|(_, code)| code)
     }
 }
 

@@ -6,7 +6,7 @@
 
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use edge_servo::cell::{source_share_dir, CellConfig};
 use serde_json::Value;
@@ -58,29 +58,10 @@ impl Cell {
 
     /// Stops every node with SIGINT; their exit codes (None: had to be killed).
     fn stop(&mut self) -> Vec<(String, Option<i32>)> {
-        for (_, c) in &self.children {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGINT) };
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        let mut out = Vec::new();
-        for (name, mut c) in self.children.drain(..) {
-            let code = loop {
-                match c.try_wait() {
-                    Ok(Some(s)) => break s.code(),
-                    Ok(None) if Instant::now() < deadline => {
-                        std::thread::sleep(Duration::from_millis(20))
-                    }
-                    _ => {
-                        let _ = c.kill();
-                        let _ = c.wait();
-                        break None;
-                    }
-                }
-            };
-            out.push((name, code));
-        }
-        out
+        edge_servo::ros::launch::interrupt_all(
+            self.children.drain(..).collect(),
+            Duration::from_secs(5),
+        )
     }
 }
 

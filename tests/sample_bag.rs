@@ -17,6 +17,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use edge_servo::bag::BagReader;
+use edge_servo::ros::launch::interrupt_all;
 use edge_servo::ros::msg::{EdgeObservation, JointTrajectory};
 
 mod common;
@@ -44,18 +45,11 @@ fn command(name: &str) -> Command {
 struct Running(Option<Child>);
 
 impl Running {
-    fn stop(&mut self) -> Option<std::process::ExitStatus> {
-        let mut child = self.0.take()?;
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
-        for _ in 0..250 {
-            if let Ok(Some(s)) = child.try_wait() {
-                return Some(s);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = child.kill();
-        child.wait().ok()
+    /// SIGINT, 5 s to exit, then SIGKILL; the exit code (None: killed).
+    fn stop(&mut self) -> Option<i32> {
+        let child = self.0.take()?;
+        let stopped = interrupt_all(vec![(String::new(), child)], Duration::from_secs(5));
+        stopped.into_iter().next().and_then(|(_, code)| code)
     }
 }
 
@@ -105,7 +99,7 @@ fn replay(out: &Path) {
     );
     eprintln!("{report}");
     std::thread::sleep(Duration::from_secs(1));
-    assert!(record.stop().unwrap().success(), "record failed");
+    assert_eq!(record.stop(), Some(0), "record failed");
 }
 
 fn stamp_ns(h: &edge_servo::ros::msg::Header) -> i64 {

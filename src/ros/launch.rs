@@ -112,6 +112,38 @@ fn spawn(opts: &LaunchOptions, node: &str) -> Result<Child> {
         .with_context(|| format!("starting {}", exe.display()))
 }
 
+/// Stops `children` as a launcher does: SIGINT to every one, then up to `grace` for them to
+/// exit, then SIGKILL to what is left. The exit code of each (None: killed, or ended by a
+/// signal), in order.
+pub fn interrupt_all(
+    children: Vec<(String, Child)>,
+    grace: Duration,
+) -> Vec<(String, Option<i32>)> {
+    for (_, c) in &children {
+        signal(c, libc::SIGINT);
+    }
+    let deadline = Instant::now() + grace;
+    children
+        .into_iter()
+        .map(|(name, mut c)| {
+            let code = loop {
+                match c.try_wait() {
+                    Ok(Some(s)) => break s.code(),
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(20))
+                    }
+                    _ => {
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        break None;
+                    }
+                }
+            };
+            (name, code)
+        })
+        .collect()
+}
+
 fn signal(child: &Child, sig: libc::c_int) {
     // SAFETY: kill(2) on our own child's pid.
     unsafe {
@@ -209,27 +241,7 @@ pub fn run(
             )
         })
         .collect();
-    for (_, c) in &children {
-        signal(c, libc::SIGINT);
-    }
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let mut exits = Vec::new();
-    for (name, mut c) in children {
-        let status = loop {
-            match c.try_wait() {
-                Ok(Some(s)) => break s.code(),
-                Ok(None) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(20))
-                }
-                _ => {
-                    let _ = c.kill();
-                    let _ = c.wait();
-                    break None;
-                }
-            }
-        };
-        exits.push((name, status));
-    }
+    let exits = interrupt_all(children, Duration::from_secs(5));
     let messages = recorder.messages();
     recorder.finish().context("closing the bag")?;
     Ok(LaunchRun {
