@@ -67,6 +67,16 @@ pub struct Metrics {
     pub wall_s: f64,
 }
 
+impl Metrics {
+    /// The largest of the joints' peak command accelerations [rad/s^2].
+    pub fn peak_joint_accel_command_max(&self) -> f64 {
+        self.peak_joint_accel_command_radps2
+            .iter()
+            .copied()
+            .fold(0.0, f64::max)
+    }
+}
+
 /// Settings of the evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MetricsOptions {

@@ -127,10 +127,7 @@ pub fn markdown(rows: &[Metrics]) -> String {
             m.max_edge_distance_actual_m * 1e3,
             m.peak_cartesian_accel_desired_mps2,
             m.peak_cartesian_accel_desired_x_mps2,
-            m.peak_joint_accel_command_radps2
-                .iter()
-                .copied()
-                .fold(0.0, f64::max),
+            m.peak_joint_accel_command_max(),
             m.accel_limit_hits,
             m.lag_s * 1e3
         );
@@ -156,10 +153,7 @@ pub fn csv(rows: &[Metrics]) -> String {
             m.mean_tracking_error_m,
             m.peak_cartesian_accel_desired_mps2,
             m.peak_cartesian_accel_desired_x_mps2,
-            m.peak_joint_accel_command_radps2
-                .iter()
-                .copied()
-                .fold(0.0, f64::max),
+            m.peak_joint_accel_command_max(),
             m.accel_limit_hits,
             m.lag_s
         );
