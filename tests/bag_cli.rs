@@ -351,13 +351,25 @@ fn recorded(bag: &Path, topic: &str) -> Vec<Vec<u8>> {
 /// appends to align a payload to 4 bytes (RTPS submessages are 4-byte aligned; RustDDS does not
 /// flag the padding in the encapsulation options, so readers get it; CDR decoders ignore it).
 fn same_messages(received: &[Vec<u8>], recorded: &[Vec<u8>], topic: &str) {
-    assert_eq!(received.len(), recorded.len(), "{topic}: message count");
-    for (i, (got, want)) in received.iter().zip(recorded).enumerate() {
+    let same = |got: &[u8], want: &[u8]| {
         let padding = (4 - want.len() % 4) % 4;
+        got.len() == want.len() + padding
+            && got[..want.len()] == want[..]
+            && got[want.len()..].iter().all(|b| *b == 0)
+    };
+    if received.len() != recorded.len() {
+        let missing: Vec<usize> = (0..recorded.len())
+            .filter(|&i| !received.iter().any(|got| same(got, &recorded[i])))
+            .collect();
+        panic!(
+            "{topic}: {} messages received, {} recorded; missing: {missing:?}",
+            received.len(),
+            recorded.len()
+        );
+    }
+    for (i, (got, want)) in received.iter().zip(recorded).enumerate() {
         assert!(
-            got.len() == want.len() + padding
-                && got[..want.len()] == want[..]
-                && got[want.len()..].iter().all(|b| *b == 0),
+            same(got, want),
             "{topic}: message {i} differs:\n{got:?}\n{want:?}"
         );
     }
@@ -394,6 +406,23 @@ fn bags_written_by_rosbags_play_into_rclpy_unchanged() {
     same_messages(&got["/talk"], &recorded(&bag, "/chatter"), "/talk");
     assert!(report.contains("rate 2"), "{report}");
     assert!(report.contains("timing error"), "{report}");
+
+    // All 40 best-effort joint states at once (the bag's history depth is unknown, so the
+    // writer keeps 10): a burst larger than the depth, as after a stall, loses nothing.
+    let (got, bag, report, _tmp) = play_into_rclpy(
+        domain,
+        "9",
+        "none",
+        true,
+        &["--rate", "1000", "--topics", "/joint_states"],
+        &["/joint_states:sensor_msgs/msg/JointState"],
+    );
+    eprintln!("{report}");
+    same_messages(
+        &got["/joint_states"],
+        &recorded(&bag, "/joint_states"),
+        "/joint_states",
+    );
 
     // Version 8, no compression, no metadata.yaml (the MCAP alone), two topics of three.
     let (got, bag, report, _tmp) = play_into_rclpy(

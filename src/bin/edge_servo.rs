@@ -379,9 +379,9 @@ fn record(args: RecordArgs) -> Result<()> {
     .with_context(|| format!("recording into {}", args.out.display()))?;
     let mib = report.bytes() as f64 / (1024.0 * 1024.0);
     println!(
-        "recorded {} messages ({mib:.1} MiB) on {} topics in {:.1} s ({:.1} MiB/s) into {}; {} lost",
-        report.messages(),
-        report.topics.len(),
+        "recorded {} ({mib:.1} MiB) on {} in {:.1} s ({:.1} MiB/s) into {}; {} lost",
+        count(report.messages(), "message"),
+        count(report.topics.len() as u64, "topic"),
         report.wall_s,
         mib / report.wall_s.max(1e-9),
         args.out.display(),
@@ -467,14 +467,13 @@ fn play(args: PlayArgs) -> Result<()> {
     })
     .with_context(|| format!("playing {}", args.bag.display()))?;
     println!(
-        "played {} messages on {} topics in {:.2} s (bag {:.2} s, rate {}, {} loop{}){}",
-        report.messages(),
-        report.published.len(),
+        "played {} on {} in {:.2} s (bag {:.2} s, rate {}, {}){}",
+        count(report.messages(), "message"),
+        count(report.published.len() as u64, "topic"),
         report.wall_s,
         report.bag_s,
         args.rate,
-        report.loops,
-        if report.loops == 1 { "" } else { "s" },
+        count(report.loops, "loop"),
         if report.interrupted {
             ", interrupted"
         } else {
@@ -527,10 +526,13 @@ fn repair(args: RepairArgs) -> Result<()> {
         }
     }
     println!(
-        "wrote {} ({} messages on {} topics)",
+        "wrote {} ({} on {})",
         args.bag.join(edge_servo::bag::METADATA_FILE).display(),
-        report.metadata.message_count,
-        report.metadata.topics_with_message_count.len()
+        count(report.metadata.message_count, "message"),
+        count(
+            report.metadata.topics_with_message_count.len() as u64,
+            "topic"
+        )
     );
     Ok(())
 }
@@ -1179,4 +1181,9 @@ fn learn(args: LearnArgs) -> Result<()> {
     );
     println!("Gains written to {} ({wall:.2} s).", args.out.display());
     Ok(())
+}
+
+/// "1 topic", "3 topics".
+fn count(n: u64, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
 }

@@ -24,7 +24,7 @@ use ros2_client::dds::rustdds::no_key::{
 use ros2_client::dds::rustdds::policy;
 use ros2_client::dds::rustdds::{
     Duration as DdsDuration, Publisher, QosPolicies, QosPolicyBuilder, RepresentationIdentifier,
-    Timestamp, Topic,
+    Timestamp, Topic, WriteOptionsBuilder,
 };
 
 use crate::bag::{Durability, History, Liveliness, QosProfile, Reliability, RmwDuration};
@@ -236,18 +236,28 @@ impl RawWriter {
     }
 
     /// Publishes one message (its payload, in this writer's encoding), stamped now.
+    ///
+    /// A best-effort write may block while the send socket drains instead of dropping the
+    /// message: RustDDS otherwise trims a best-effort writer's unsent samples to its history
+    /// depth on every write, so a burst (a player catching up after the machine stalled, or
+    /// `--rate 1000`) larger than the depth lost its oldest messages before they were sent.
+    /// A player would rather be late, and reports how late, than lose what the bag holds.
     pub fn write(&self, message: RawCdr) -> Result<(), String> {
-        let now = Some(Timestamp::now());
-        match self {
-            RawWriter::CdrLe(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::CdrBe(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::Cdr2Le(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::Cdr2Be(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::Xcdr2Le(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::Xcdr2Be(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::DCdr2Le(w) => w.write(message, now).map_err(|e| e.to_string()),
-            RawWriter::DCdr2Be(w) => w.write(message, now).map_err(|e| e.to_string()),
-        }
+        let options = WriteOptionsBuilder::new()
+            .source_timestamp(Timestamp::now())
+            .best_effort_may_block(true)
+            .build();
+        let written = match self {
+            RawWriter::CdrLe(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::CdrBe(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::Cdr2Le(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::Cdr2Be(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::Xcdr2Le(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::Xcdr2Be(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::DCdr2Le(w) => w.write_with_options(message, options).map(drop),
+            RawWriter::DCdr2Be(w) => w.write_with_options(message, options).map(drop),
+        };
+        written.map_err(|e| e.to_string())
     }
 }
 
