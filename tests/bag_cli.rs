@@ -133,25 +133,29 @@ fn gaps(stamps: &[i64], period_ns: i64) -> Vec<(i64, i64)> {
         .collect()
 }
 
-/// Fields the camera skipped (no joint state for 100 ms: a starved machine) while the bag
-/// recorded, from its `/diagnostics` in the bag.
-fn fields_skipped(reader: &BagReader) -> u64 {
-    let counts: Vec<u64> = reader
+/// Fields the camera skipped (no joint state for 100 ms: a starved machine) from its start to
+/// its last `/diagnostics` in the bag: (stamp of that diagnostic [ns], count).
+fn fields_skipped(reader: &BagReader) -> (i64, u64) {
+    let counts: Vec<(i64, u64)> = reader
         .messages()
         .map(|m| m.unwrap())
         .filter(|m| m.topic.name == "/diagnostics")
-        .flat_map(|m| m.decode::<DiagnosticArray>().unwrap().status)
-        .filter(|s| s.name == "sim_camera")
-        .filter_map(|s| {
+        .flat_map(|m| {
+            let array = m.decode::<DiagnosticArray>().unwrap();
+            let stamp = array.header.stamp.to_nanos();
+            array.status.into_iter().map(move |s| (stamp, s))
+        })
+        .filter(|(_, s)| s.name == "sim_camera")
+        .filter_map(|(stamp, s)| {
             s.values
                 .iter()
                 .find(|kv| kv.key == "fields_skipped")
                 .and_then(|kv| kv.value.parse().ok())
+                .map(|count| (stamp, count))
         })
         .collect();
-    assert!(counts.len() >= 2, "sim_camera diagnostics: {counts:?}");
-    // The diagnostics come every second: a field skipped after the last one counts too.
-    counts[counts.len() - 1] - counts[0]
+    assert!(!counts.is_empty(), "no sim_camera diagnostics in the bag");
+    counts[counts.len() - 1]
 }
 
 #[test]
@@ -191,13 +195,23 @@ fn record_keeps_up_with_images_and_joint_states_and_closes_the_bag_on_sigint() {
         let gaps = gaps(&s, period_ns);
         let missing: i64 = gaps.iter().map(|(_, g)| g / period_ns - 1).sum();
         if topic == "/camera/image_raw" && missing > 0 {
-            // Only fields the camera itself skipped may be missing.
-            let skipped = fields_skipped(&reader);
+            // Only fields the camera itself skipped may be missing: up to its last diagnostics
+            // in the bag, no more than it counted; after them (under a second) it cannot say.
+            let (last_diagnostics, skipped) = fields_skipped(&reader);
+            let missing_before: i64 = gaps
+                .iter()
+                .filter(|(before, _)| *before < last_diagnostics)
+                .map(|(_, g)| g / period_ns - 1)
+                .sum();
             assert!(
-                missing as u64 <= skipped,
-                "{topic}: {missing} lost ({gaps:?}); the camera skipped {skipped}"
+                missing_before as u64 <= skipped,
+                "{topic}: {missing_before} lost ({gaps:?}); the camera skipped {skipped}"
             );
-            eprintln!("the camera skipped {skipped} fields ({gaps:?})");
+            eprintln!(
+                "the camera skipped {skipped} fields to its last diagnostics, \
+                 {} after ({gaps:?})",
+                missing - missing_before
+            );
         } else {
             assert_eq!(gaps, [], "{topic}: messages lost");
         }

@@ -424,7 +424,7 @@ fn remaps_namespaces_node_names_and_a_4_ms_cycle() {
     let nodes = seen["nodes_with_namespaces"].as_array().unwrap();
     assert!(nodes.iter().any(|n| n == "/cell1/robot"), "{seen}");
     assert!(seen["joint_states"].as_u64().unwrap() > 1000, "{seen}");
-    // 4 ms cycles: 250 joint states a second (allowing for a slow start of the echo).
+    // 4 ms cycles: 250 joint states a second, first to last arrival at the echo.
     let rate = seen["rate_hz"].as_f64().unwrap();
     assert!((200.0..=260.0).contains(&rate), "{rate} Hz");
     assert_eq!(

@@ -78,7 +78,8 @@ fn replay(out: &Path) {
             .arg(out)
             .args(["/edge_servo/edge", "/edge_servo/desired_trajectory"]),
     );
-    std::thread::sleep(Duration::from_secs(2));
+    // The recorder must have matched the nodes' (volatile) writers before their first message.
+    std::thread::sleep(Duration::from_secs(3));
     let played = command("edge_servo")
         .arg("play")
         .arg(Path::new(ROOT).join("bags/sample"))
@@ -98,7 +99,8 @@ fn replay(out: &Path) {
         String::from_utf8_lossy(&played.stderr)
     );
     eprintln!("{report}");
-    std::thread::sleep(Duration::from_secs(1));
+    // The last image's edge and trajectory on their way to the recorder.
+    std::thread::sleep(Duration::from_secs(2));
     assert_eq!(record.stop(), Some(0), "record failed");
 }
 

@@ -108,7 +108,8 @@ struct PlayArgs {
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     delay: f64,
     /// Before starting, wait until every played topic has a subscriber, at most S seconds
-    /// (--wait-for-subscribers=S, default 10).
+    /// (--wait-for-subscribers=S, default 10), then 0.3 s (1 s if a topic is best effort) for
+    /// the subscribers to match the player.
     #[arg(long, value_name = "S", num_args = 0..=1, default_missing_value = "10", require_equals = true)]
     wait_for_subscribers: Option<f64>,
     /// Print only the report at the end.

@@ -27,6 +27,13 @@ use crate::ros::raw::{self, RawCdr, RawWriter};
 use crate::ros::timing::Window;
 use crate::ros::RosMessage;
 
+/// After `--wait-for-subscribers` found every subscriber: time for the subscribers' side to
+/// match the writers of reliable topics (which recover what comes earlier) ...
+const RELIABLE_SETTLE: Duration = Duration::from_millis(300);
+/// ... and of best-effort ones, whose first messages are lost for good if they come too early
+/// (matching takes longer under load; RustDDS's own notes see discovery lag up to ~1 s).
+const BEST_EFFORT_SETTLE: Duration = Duration::from_secs(1);
+
 /// What went wrong while playing.
 #[derive(Debug, thiserror::Error)]
 pub enum PlayError {
@@ -427,8 +434,15 @@ pub fn play(
         events(PlayEvent::Subscribers {
             missing: missing.clone(),
         });
-        // Let the subscribers' side match the writers too.
-        sleep_until(Instant::now() + Duration::from_millis(300), running);
+        // Let the subscribers' side match the writers too: a reader drops what comes from a
+        // writer it has not matched yet. A reliable reader gets it again (a heartbeat tells it
+        // what it missed); a best-effort one never does, so give those more time.
+        let settle = if played.iter().any(|p| !p.qos.is_reliable()) {
+            BEST_EFFORT_SETTLE
+        } else {
+            RELIABLE_SETTLE
+        };
+        sleep_until(Instant::now() + settle, running);
     }
     sleep_until(Instant::now() + options.delay, running);
 

@@ -116,7 +116,9 @@ def feed(args):
             js.position = [float(v) for v in q]
             js_pub.publish(js)
             seen["joint_states_sent"] += 1
-        if elapsed >= args.stop_joints_after and commands_at_stop is None:
+        # Counted from 0.5 s after the stop: joint_feedforward's 0.1 s joint state timeout, the
+        # commands still on the wire, and room for a stall of a node or of this loop.
+        if elapsed >= args.stop_joints_after + 0.5 and commands_at_stop is None:
             commands_at_stop = seen["commands"]
         if now >= next_img and elapsed < args.stop_images_after:
             next_img += 0.020
@@ -127,7 +129,7 @@ def feed(args):
             seen["images_sent"] += 1
         rclpy.spin_once(node, timeout_sec=0.002)
     if commands_at_stop is not None:
-        # Commands that still came more than 0.3 s after the joint states stopped.
+        # Commands that still came more than 0.5 s after the joint states stopped.
         seen["commands_after_joint_states_stopped"] = seen["commands"] - commands_at_stop
     node.destroy_node()
     return seen
@@ -138,10 +140,12 @@ def watch(args):
     node = rclpy.create_node("cell_watch")
     seen = {"joint_states": 0, "joint_names": [], "stamps_increase": True, "diagnostics": {}}
     last = [None]
+    arrivals = []
 
     def on_js(msg):
         seen["joint_states"] += 1
         seen["joint_names"] = list(msg.name)
+        arrivals.append(time.time())
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if last[0] is not None and t <= last[0]:
             seen["stamps_increase"] = False
@@ -160,13 +164,11 @@ def watch(args):
         names = {n for n, _ in node.get_node_names_and_namespaces()}
         return all(w in names for w in wanted) and all(
             any(d == w or d.endswith("/" + w) for d in seen["diagnostics"]) for w in wanted)
-    first = [None]
-    def on_first(msg):
-        if first[0] is None:
-            first[0] = time.time()
-    node.create_subscription(JointState, args.joint_states, on_first, RELIABLE)
     spin_for(node, args.seconds, until=lambda: all_there() and seen["joint_states"] > args.min_joint_states)
-    seen["rate_hz"] = seen["joint_states"] / max(1e-9, time.time() - first[0]) if first[0] else 0.0
+    # Messages per second between the first and the last arrival (a slow start of the echo or
+    # its discovery does not count).
+    seen["rate_hz"] = ((len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+                       if len(arrivals) > 1 and arrivals[-1] > arrivals[0] else 0.0)
     seen["nodes"] = sorted({n for n, _ in node.get_node_names_and_namespaces()})
     seen["nodes_with_namespaces"] = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces())
     node.destroy_node()
