@@ -653,6 +653,25 @@ fn launch(args: LaunchArgs) -> Result<()> {
             if run.interrupted { ", interrupted" } else { "" }
         );
         print_metrics(&metrics);
+        if let Some(r) = edge_servo::ros::launch::RobotReport::from_bag(&run.bag)? {
+            println!(
+                "  the robot held its last command in {} of {} cycles ({:.1} %: no new command in \
+                 time; {} of them while it caught up after stalling itself); it woke for its own \
+                 cycles up to {:.0} ms late (p99 {:.0} ms){}",
+                r.cycles_without_command,
+                r.cycles_commanded,
+                100.0 * r.held_fraction(),
+                r.cycles_without_command_catching_up,
+                r.wake_late_max_s * 1e3,
+                r.wake_late_p99_s * 1e3,
+                if r.held_fraction() > 0.01 {
+                    ". The machine stalled: the command accelerations and the tracking error \
+                     above include the cycles held and caught up"
+                } else {
+                    ""
+                }
+            );
+        }
         let exits: Vec<String> = run
             .exits
             .iter()

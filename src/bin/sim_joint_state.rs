@@ -43,6 +43,9 @@ fn run() -> Result<()> {
     let mut command = cell.start;
     let mut state = robot.measure();
     let (mut received, mut rejected, mut missed, mut since_command) = (0u64, 0u64, 0u64, 0u64);
+    // Cycles since the first command; cycles without a new command while the simulator itself
+    // was a cycle or more behind its schedule (it stalled, and runs the missed cycles at once).
+    let (mut commanded, mut missed_catching_up) = (0u64, 0u64);
     let mut last_error = String::new();
     let mut wake = PeriodStats::new(period, 2000);
     let start = Instant::now();
@@ -61,7 +64,10 @@ fn run() -> Result<()> {
         // The command for this cycle is the newest that arrives before it ends.
         let deadline = start + Duration::from_secs_f64((k + 1) as f64 * period);
         sleep_until(deadline);
-        wake.tick(Instant::now());
+        let woke = Instant::now();
+        wake.tick(woke);
+        let catching_up =
+            woke.saturating_duration_since(deadline) > Duration::from_secs_f64(period);
         let mut got = false;
         while let Ok(Some((msg, _))) = commands.take() {
             match order.command(&msg.data) {
@@ -76,11 +82,18 @@ fn run() -> Result<()> {
                 }
             }
         }
+        if received > 0 {
+            commanded += 1;
+        }
         if got {
             since_command = 0;
-        } else {
+        } else if received > 0 {
+            // Held: commanding had started, but no new command came in this cycle.
             missed += 1;
             since_command += 1;
+            if catching_up {
+                missed_catching_up += 1;
+            }
         }
         state = robot.step(&command);
         k += 1;
@@ -110,7 +123,12 @@ fn run() -> Result<()> {
                     ("cycle_time_s", period.to_string()),
                     ("commands_received", received.to_string()),
                     ("commands_rejected", rejected.to_string()),
+                    ("cycles_commanded", commanded.to_string()),
                     ("cycles_without_command", missed.to_string()),
+                    (
+                        "cycles_without_command_catching_up",
+                        missed_catching_up.to_string(),
+                    ),
                     ("wake_deviation_p50_p99_max_us", wake.deviation.summary_us()),
                     ("accel_saturation_steps", format!("{:?}", c.acceleration)),
                     ("velocity_saturation_steps", format!("{:?}", c.velocity)),

@@ -20,7 +20,8 @@ use crate::layout::Layout;
 use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
 use crate::ros::convert::{seconds, JointOrder};
 use crate::ros::msg::{
-    DiagnosticArray, Float64MultiArray, JointState, JointTrajectory, Path as PathMsg,
+    DiagnosticArray, DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory,
+    Path as PathMsg,
 };
 use crate::ros::recorder::Recorder;
 use crate::ros::topics::{self, CELL_TOPICS};
@@ -371,4 +372,127 @@ pub fn metrics_from_bag(
     );
     m.accel_limit_hits = hits;
     Ok(m)
+}
+
+/// How the simulated robot fared, from the last `sim_joint_state` diagnostics of a run: the
+/// cycles in which it had to hold its last command because no new one came in time (the chain
+/// joint state, trajectory, command missed the cycle), and how late it woke for its own cycles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotReport {
+    /// Cycles since the first command.
+    pub cycles_commanded: u64,
+    /// Of those, cycles without a new command ...
+    pub cycles_without_command: u64,
+    /// ... and of these, the ones the robot ran late, catching up after it stalled itself.
+    pub cycles_without_command_catching_up: u64,
+    /// Lateness of the robot's own cycle wake-ups, p99 and max [s].
+    pub wake_late_p99_s: f64,
+    pub wake_late_max_s: f64,
+}
+
+impl RobotReport {
+    /// From one `sim_joint_state` status; `None` if it lacks the values (another node, an
+    /// older version).
+    pub fn from_status(status: &DiagnosticStatus) -> Option<Self> {
+        let value = |key: &str| {
+            status
+                .values
+                .iter()
+                .find(|kv| kv.key == key)
+                .map(|kv| kv.value.as_str())
+        };
+        let count = |key: &str| value(key)?.parse::<u64>().ok();
+        // "p50 / p99 / max" in microseconds.
+        let wake: Vec<f64> = value("wake_deviation_p50_p99_max_us")?
+            .split('/')
+            .map(|v| v.trim().parse::<f64>().map(|us| us * 1e-6))
+            .collect::<Result<_, _>>()
+            .ok()?;
+        let [_, p99, max] = wake[..] else {
+            return None;
+        };
+        Some(RobotReport {
+            cycles_commanded: count("cycles_commanded")?,
+            cycles_without_command: count("cycles_without_command")?,
+            cycles_without_command_catching_up: count("cycles_without_command_catching_up")?,
+            wake_late_p99_s: p99,
+            wake_late_max_s: max,
+        })
+    }
+
+    /// The newest report of the simulated robot in a recorded run.
+    pub fn from_bag(bag: &Path) -> Result<Option<Self>> {
+        let mut report = None;
+        for m in BagReader::open(bag)?.messages() {
+            let m = m?;
+            if m.topic.name != topics::DIAGNOSTICS {
+                continue;
+            }
+            let msg: DiagnosticArray = m.decode()?;
+            for s in msg
+                .status
+                .iter()
+                .filter(|s| s.name.ends_with("sim_joint_state"))
+            {
+                report = RobotReport::from_status(s).or(report);
+            }
+        }
+        Ok(report)
+    }
+
+    /// Fraction of the commanded cycles in which the robot held its last command.
+    pub fn held_fraction(&self) -> f64 {
+        self.cycles_without_command as f64 / self.cycles_commanded.max(1) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros::msg::KeyValue;
+
+    fn status(values: &[(&str, &str)]) -> DiagnosticStatus {
+        DiagnosticStatus {
+            level: DiagnosticStatus::OK,
+            name: "sim_joint_state".into(),
+            message: "running".into(),
+            hardware_id: String::new(),
+            values: values
+                .iter()
+                .map(|(k, v)| KeyValue {
+                    key: k.to_string(),
+                    value: v.to_string(),
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn robot_report_reads_the_sim_joint_state_diagnostics() {
+        let r = RobotReport::from_status(&status(&[
+            ("cycles", "430"),
+            ("cycles_commanded", "400"),
+            ("cycles_without_command", "52"),
+            ("cycles_without_command_catching_up", "40"),
+            ("wake_deviation_p50_p99_max_us", "25 / 26005 / 59025"),
+        ]))
+        .unwrap();
+        assert_eq!(r.cycles_commanded, 400);
+        assert_eq!(r.cycles_without_command, 52);
+        assert_eq!(r.cycles_without_command_catching_up, 40);
+        assert!((r.wake_late_p99_s - 0.026005).abs() < 1e-12);
+        assert!((r.wake_late_max_s - 0.059025).abs() < 1e-12);
+        assert!((r.held_fraction() - 0.13).abs() < 1e-12);
+        // Before any wake-up, or from a node that does not report them: no report.
+        assert_eq!(
+            RobotReport::from_status(&status(&[
+                ("cycles_commanded", "0"),
+                ("cycles_without_command", "0"),
+                ("cycles_without_command_catching_up", "0"),
+                ("wake_deviation_p50_p99_max_us", "-"),
+            ])),
+            None
+        );
+        assert_eq!(RobotReport::from_status(&status(&[("cycles", "3")])), None);
+    }
 }
