@@ -279,6 +279,10 @@ impl Dds {
                 w.wait_for_acknowledgments(give_up.saturating_duration_since(Instant::now()));
             }
         }
+        // Best-effort messages have no acknowledgement: time for the last ones to leave.
+        if played.iter().any(|p| !p.qos.is_reliable()) {
+            std::thread::sleep(Duration::from_millis(100));
+        }
         drop(played);
         self.clock = None;
         drop(self.node.take());

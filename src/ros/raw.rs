@@ -237,15 +237,18 @@ impl RawWriter {
 
     /// Publishes one message (its payload, in this writer's encoding), stamped now.
     ///
-    /// A best-effort write may block while the send socket drains instead of dropping the
-    /// message: RustDDS otherwise trims a best-effort writer's unsent samples to its history
-    /// depth on every write, so a burst (a player catching up after the machine stalled, or
-    /// `--rate 1000`) larger than the depth lost its oldest messages before they were sent.
-    /// A player would rather be late, and reports how late, than lose what the bag holds.
+    /// RustDDS trims a best-effort writer's unsent samples to its history depth on every
+    /// write, so a burst (a player catching up after the machine stalled, or `--rate 1000`)
+    /// larger than the depth loses its oldest messages before they are sent. A message of up to
+    /// [`LOSSLESS_BEST_EFFORT_BYTES`] is written so that it may block while the DDS event loop
+    /// sends instead: a player would rather be late, and reports how late, than lose what the
+    /// bag holds. Not larger ones (images, point clouds): such writes are not trimmed, and
+    /// RustDDS keeps what was sent until its cache cleaning every 6 s, which for a camera would
+    /// be hundreds of MB; they keep the recorded depth, the sensor-data behaviour.
     pub fn write(&self, message: RawCdr) -> Result<(), String> {
         let options = WriteOptionsBuilder::new()
             .source_timestamp(Timestamp::now())
-            .best_effort_may_block(true)
+            .best_effort_may_block(message.data.len() <= LOSSLESS_BEST_EFFORT_BYTES)
             .build();
         let written = match self {
             RawWriter::CdrLe(w) => w.write_with_options(message, options).map(drop),
@@ -260,6 +263,11 @@ impl RawWriter {
         written.map_err(|e| e.to_string())
     }
 }
+
+/// Largest message [bytes] that a best-effort [`RawWriter`] never drops in a burst: joint
+/// states, TF, IMU, paths, trajectories, diagnostics and laser scans are below it, images are
+/// not. Worst case held in memory: 6 s of such messages per topic.
+pub const LOSSLESS_BEST_EFFORT_BYTES: usize = 16 * 1024;
 
 /// A DDS timestamp in nanoseconds since the Unix epoch.
 pub fn timestamp_nanos(t: Timestamp) -> u64 {
