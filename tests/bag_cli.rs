@@ -133,8 +133,8 @@ fn gaps(stamps: &[i64], period_ns: i64) -> Vec<(i64, i64)> {
         .collect()
 }
 
-/// Fields the camera skipped (no joint state for 100 ms: a starved machine) from its start to
-/// its last `/diagnostics` in the bag: (stamp of that diagnostic [ns], count).
+/// Fields the camera skipped (no joint state for 100 ms: a starved machine) from its first joint
+/// state to its last `/diagnostics` in the bag: (stamp of that diagnostic [ns], count).
 fn fields_skipped(reader: &BagReader) -> (i64, u64) {
     let counts: Vec<(i64, u64)> = reader
         .messages()

@@ -664,12 +664,8 @@ fn launch(args: LaunchArgs) -> Result<()> {
                 r.cycles_without_command_catching_up,
                 r.wake_late_max_s * 1e3,
                 r.wake_late_p99_s * 1e3,
-                if r.held_fraction() > 0.01 {
-                    ". The machine stalled: the command accelerations and the tracking error \
-                     above include the cycles held and caught up"
-                } else {
-                    ""
-                }
+                r.verdict(setup.trajectory.trajectory.filter.cycle_time)
+                    .map_or(String::new(), |v| format!(". {v}"))
             );
         }
         let exits: Vec<String> = run

@@ -110,9 +110,12 @@ fn run() -> Result<()> {
             }
             next_exposure = Some(exposure + period);
         } else if now > exposure + 0.1 {
-            // No joint state for 100 ms: skip the fields up to now.
+            // No joint state for 100 ms: skip the fields up to now (counted once joint states
+            // came: before the first one the camera is waiting, not skipping).
             let next = (now / period).ceil() * period;
-            skipped += (((next - exposure) / period).round() as u64).max(1);
+            if history.newest().is_some() {
+                skipped += (((next - exposure) / period).round() as u64).max(1);
+            }
             last_problem = "no joint states: not exposing".into();
             next_exposure = Some(next);
         }

@@ -15,7 +15,7 @@ use edge_servo::robot::SimulatedRobot;
 use edge_servo::ros::convert::{time, JointOrder};
 use edge_servo::ros::msg::{DiagnosticStatus, Float64MultiArray, JointState};
 use edge_servo::ros::node::RosNode;
-use edge_servo::ros::timing::{sleep_until, PeriodStats};
+use edge_servo::ros::timing::{sleep_until, PeriodStats, Window};
 use edge_servo::ros::topics;
 
 fn main() -> ExitCode {
@@ -48,6 +48,8 @@ fn run() -> Result<()> {
     let (mut commanded, mut missed_catching_up) = (0u64, 0u64);
     let mut last_error = String::new();
     let mut wake = PeriodStats::new(period, 2000);
+    // How late the robot woke for its cycles, against its schedule [s].
+    let mut lateness = Window::new(2000);
     let start = Instant::now();
     let t_start = node.now();
     let mut next_diag = start;
@@ -66,8 +68,9 @@ fn run() -> Result<()> {
         sleep_until(deadline);
         let woke = Instant::now();
         wake.tick(woke);
-        let catching_up =
-            woke.saturating_duration_since(deadline) > Duration::from_secs_f64(period);
+        let late = woke.saturating_duration_since(deadline);
+        lateness.push(late.as_secs_f64());
+        let catching_up = late > Duration::from_secs_f64(period);
         let mut got = false;
         while let Ok(Some((msg, _))) = commands.take() {
             match order.command(&msg.data) {
@@ -130,6 +133,7 @@ fn run() -> Result<()> {
                         missed_catching_up.to_string(),
                     ),
                     ("wake_deviation_p50_p99_max_us", wake.deviation.summary_us()),
+                    ("wake_lateness_p50_p99_max_us", lateness.summary_us()),
                     ("accel_saturation_steps", format!("{:?}", c.acceleration)),
                     ("velocity_saturation_steps", format!("{:?}", c.velocity)),
                     ("position_limit_steps", format!("{:?}", c.position)),

@@ -385,7 +385,7 @@ pub struct RobotReport {
     pub cycles_without_command: u64,
     /// ... and of these, the ones the robot ran late, catching up after it stalled itself.
     pub cycles_without_command_catching_up: u64,
-    /// Lateness of the robot's own cycle wake-ups, p99 and max [s].
+    /// How late the robot woke for its own cycles against its schedule, p99 and max [s].
     pub wake_late_p99_s: f64,
     pub wake_late_max_s: f64,
 }
@@ -403,7 +403,7 @@ impl RobotReport {
         };
         let count = |key: &str| value(key)?.parse::<u64>().ok();
         // "p50 / p99 / max" in microseconds.
-        let wake: Vec<f64> = value("wake_deviation_p50_p99_max_us")?
+        let wake: Vec<f64> = value("wake_lateness_p50_p99_max_us")?
             .split('/')
             .map(|v| v.trim().parse::<f64>().map(|us| us * 1e-6))
             .collect::<Result<_, _>>()
@@ -444,6 +444,23 @@ impl RobotReport {
     pub fn held_fraction(&self) -> f64 {
         self.cycles_without_command as f64 / self.cycles_commanded.max(1) as f64
     }
+
+    /// What the held cycles (over 1 % of them) mean for the metrics, and whose they are: the
+    /// robot's own stall (it woke more than a cycle late) or the chain's alone.
+    pub fn verdict(&self, cycle_time: f64) -> Option<&'static str> {
+        if self.held_fraction() <= 0.01 {
+            return None;
+        }
+        Some(
+            if self.cycles_without_command_catching_up > 0 || self.wake_late_max_s > cycle_time {
+                "The machine stalled (the robot itself woke more than a cycle late): the command \
+                 accelerations and the tracking error above include the cycles held and caught up"
+            } else {
+                "The chain (joint state, trajectory, command) missed those cycles: the command \
+                 accelerations and the tracking error above include them"
+            },
+        )
+    }
 }
 
 #[cfg(test)]
@@ -474,7 +491,7 @@ mod tests {
             ("cycles_commanded", "400"),
             ("cycles_without_command", "52"),
             ("cycles_without_command_catching_up", "40"),
-            ("wake_deviation_p50_p99_max_us", "25 / 26005 / 59025"),
+            ("wake_lateness_p50_p99_max_us", "25 / 26005 / 59025"),
         ]))
         .unwrap();
         assert_eq!(r.cycles_commanded, 400);
@@ -483,13 +500,26 @@ mod tests {
         assert!((r.wake_late_p99_s - 0.026005).abs() < 1e-12);
         assert!((r.wake_late_max_s - 0.059025).abs() < 1e-12);
         assert!((r.held_fraction() - 0.13).abs() < 1e-12);
+        assert!(r.verdict(0.012).unwrap().contains("machine stalled"));
+        // Held cycles with a robot on time: the chain's; 1 % or less: nothing to say.
+        let on_time = RobotReport {
+            cycles_without_command_catching_up: 0,
+            wake_late_max_s: 0.004,
+            ..r
+        };
+        assert!(on_time.verdict(0.012).unwrap().contains("chain"));
+        let few = RobotReport {
+            cycles_without_command: 4,
+            ..r
+        };
+        assert_eq!(few.verdict(0.012), None);
         // Before any wake-up, or from a node that does not report them: no report.
         assert_eq!(
             RobotReport::from_status(&status(&[
                 ("cycles_commanded", "0"),
                 ("cycles_without_command", "0"),
                 ("cycles_without_command_catching_up", "0"),
-                ("wake_deviation_p50_p99_max_us", "-"),
+                ("wake_lateness_p50_p99_max_us", "-"),
             ])),
             None
         );
