@@ -626,7 +626,7 @@ fn launch(args: LaunchArgs) -> Result<()> {
         b.finish_and_clear();
     }
     let wall = started.elapsed().as_secs_f64();
-    let mut metrics = edge_servo::ros::launch::metrics_from_bag(
+    let (mut metrics, robot) = edge_servo::ros::launch::metrics_from_bag(
         &run.bag,
         &cell,
         &setup.layout,
@@ -653,7 +653,7 @@ fn launch(args: LaunchArgs) -> Result<()> {
             if run.interrupted { ", interrupted" } else { "" }
         );
         print_metrics(&metrics);
-        if let Some(r) = edge_servo::ros::launch::RobotReport::from_bag(&run.bag)? {
+        if let Some(r) = robot {
             println!(
                 "  the robot held its last command in {} of {} cycles ({:.1} %: no new command in \
                  time; {} of them while it caught up after stalling itself); it woke for its own \

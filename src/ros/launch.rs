@@ -24,6 +24,7 @@ use crate::ros::msg::{
     Path as PathMsg,
 };
 use crate::ros::recorder::Recorder;
+use crate::ros::timing::Window;
 use crate::ros::topics::{self, CELL_TOPICS};
 use crate::trajectory::TrajectoryParams;
 
@@ -258,14 +259,15 @@ pub fn run(
 /// cycle, the desired position of that cycle (the last `/edge_servo/desired_path` with its
 /// stamp: replans replace earlier ones), the actual TCP position from the measured joint angles,
 /// the command sent in the cycle and the true edge of `layout`. The reference motion starts
-/// `start_delay` after the first desired trajectory.
+/// `start_delay` after the first desired trajectory. Also the newest report of the simulated
+/// robot in the bag, if it has one.
 pub fn metrics_from_bag(
     bag: &Path,
     cell: &CellConfig,
     layout: &Layout,
     trajectory: &TrajectoryParams,
     passes: usize,
-) -> Result<Metrics> {
+) -> Result<(Metrics, Option<RobotReport>)> {
     let reader = BagReader::open(bag)?;
     let order = JointOrder::new(cell.model.joint_names());
     let mut states: Vec<(i64, JointVector)> = Vec::new();
@@ -273,6 +275,7 @@ pub fn metrics_from_bag(
     let mut commands: Vec<(u64, JointVector)> = Vec::new();
     let mut first_trajectory: Option<f64> = None;
     let mut hits = 0u64;
+    let mut robot = None;
     for m in reader.messages() {
         let m = m?;
         match m.topic.name.as_str() {
@@ -301,13 +304,13 @@ pub fn metrics_from_bag(
             }
             topics::DIAGNOSTICS => {
                 let msg: DiagnosticArray = m.decode()?;
-                for s in msg
-                    .status
-                    .iter()
-                    .filter(|s| s.name.ends_with("impedance_trajectory"))
-                {
-                    if let Some(kv) = s.values.iter().find(|kv| kv.key == "accel_limit_hits") {
-                        hits = kv.value.parse().unwrap_or(hits);
+                for s in &msg.status {
+                    if s.name.ends_with("impedance_trajectory") {
+                        if let Some(v) = s.value("accel_limit_hits") {
+                            hits = v.parse().unwrap_or(hits);
+                        }
+                    } else if s.name.ends_with("sim_joint_state") {
+                        robot = RobotReport::from_status(s).or(robot);
                     }
                 }
             }
@@ -371,7 +374,7 @@ pub fn metrics_from_bag(
         ),
     );
     m.accel_limit_hits = hits;
-    Ok(m)
+    Ok((m, robot))
 }
 
 /// How the simulated robot fared, from the last `sim_joint_state` diagnostics of a run: the
@@ -394,23 +397,9 @@ impl RobotReport {
     /// From one `sim_joint_state` status; `None` if it lacks the values (another node, an
     /// older version).
     pub fn from_status(status: &DiagnosticStatus) -> Option<Self> {
-        let value = |key: &str| {
-            status
-                .values
-                .iter()
-                .find(|kv| kv.key == key)
-                .map(|kv| kv.value.as_str())
-        };
-        let count = |key: &str| value(key)?.parse::<u64>().ok();
-        // "p50 / p99 / max" in microseconds.
-        let wake: Vec<f64> = value("wake_lateness_p50_p99_max_us")?
-            .split('/')
-            .map(|v| v.trim().parse::<f64>().map(|us| us * 1e-6))
-            .collect::<Result<_, _>>()
-            .ok()?;
-        let [_, p99, max] = wake[..] else {
-            return None;
-        };
+        let count = |key: &str| status.value(key)?.parse::<u64>().ok();
+        let [_, p99, max] =
+            Window::parse_summary_us(status.value("wake_lateness_p50_p99_max_us")?)?;
         Some(RobotReport {
             cycles_commanded: count("cycles_commanded")?,
             cycles_without_command: count("cycles_without_command")?,
@@ -418,26 +407,6 @@ impl RobotReport {
             wake_late_p99_s: p99,
             wake_late_max_s: max,
         })
-    }
-
-    /// The newest report of the simulated robot in a recorded run.
-    pub fn from_bag(bag: &Path) -> Result<Option<Self>> {
-        let mut report = None;
-        for m in BagReader::open(bag)?.messages() {
-            let m = m?;
-            if m.topic.name != topics::DIAGNOSTICS {
-                continue;
-            }
-            let msg: DiagnosticArray = m.decode()?;
-            for s in msg
-                .status
-                .iter()
-                .filter(|s| s.name.ends_with("sim_joint_state"))
-            {
-                report = RobotReport::from_status(s).or(report);
-            }
-        }
-        Ok(report)
     }
 
     /// Fraction of the commanded cycles in which the robot held its last command.

@@ -315,6 +315,14 @@ impl DiagnosticStatus {
     pub const WARN: u8 = 1;
     pub const ERROR: u8 = 2;
     pub const STALE: u8 = 3;
+
+    /// The value of `key` among the status's values.
+    pub fn value(&self, key: &str) -> Option<&str> {
+        self.values
+            .iter()
+            .find(|kv| kv.key == key)
+            .map(|kv| kv.value.as_str())
+    }
 }
 
 /// `diagnostic_msgs/msg/DiagnosticArray`: the `/diagnostics` message.

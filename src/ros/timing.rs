@@ -74,6 +74,20 @@ impl Window {
             _ => "-".into(),
         }
     }
+
+    /// [p50, p99, max] in seconds from what [`Self::summary_us`] wrote; `None` for an empty
+    /// window (`-`) or anything else.
+    pub fn parse_summary_us(summary: &str) -> Option<[f64; 3]> {
+        let us: Vec<f64> = summary
+            .split('/')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .ok()?;
+        let [p50, p99, max] = us[..] else {
+            return None;
+        };
+        Some([p50 * 1e-6, p99 * 1e-6, max * 1e-6])
+    }
 }
 
 /// The deviations of a periodic event from its period [s].
@@ -124,5 +138,21 @@ mod tests {
         assert_eq!(w.percentile(100.0), Some(200.0));
         assert_eq!(w.count(), 200);
         assert_eq!(Window::new(4).percentile(50.0), None);
+    }
+
+    #[test]
+    fn summaries_read_back() {
+        let mut w = Window::new(10);
+        for s in [0.001, 0.002, 0.040] {
+            w.push(s);
+        }
+        let summary = w.summary_us();
+        assert_eq!(summary, "2000 / 40000 / 40000");
+        assert_eq!(
+            Window::parse_summary_us(&summary),
+            Some([0.002, 0.040, 0.040])
+        );
+        assert_eq!(Window::parse_summary_us(&Window::new(4).summary_us()), None);
+        assert_eq!(Window::parse_summary_us("1 / 2"), None);
     }
 }
