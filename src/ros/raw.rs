@@ -357,14 +357,22 @@ pub const READER_DEPTH: i32 = 200;
 /// reliable if every publisher is, transient local if every publisher is (so a reliable or
 /// latched publisher's every sample is taken, and a best-effort one still matches).
 pub fn reader_qos(offered: &[QosProfile]) -> QosPolicies {
-    let reliable = !offered.is_empty()
-        && offered
-            .iter()
-            .all(|p| p.reliability == Reliability::Reliable);
-    let transient = !offered.is_empty()
-        && offered
-            .iter()
-            .all(|p| p.durability == Durability::TransientLocal);
+    endpoint_qos(
+        every(offered, |p| p.reliability == Reliability::Reliable),
+        every(offered, |p| p.durability == Durability::TransientLocal),
+        READER_DEPTH,
+    )
+    .build()
+}
+
+/// Whether there are profiles and every one has the property.
+fn every(profiles: &[QosProfile], property: impl Fn(&QosProfile) -> bool) -> bool {
+    !profiles.is_empty() && profiles.iter().all(property)
+}
+
+/// Reliable (never blocking: `max_blocking_time` 0) or best effort, transient local or volatile,
+/// keep last `depth`: what recorder and player choose between.
+fn endpoint_qos(reliable: bool, transient: bool, depth: i32) -> QosPolicyBuilder {
     QosPolicyBuilder::new()
         .reliability(if reliable {
             policy::Reliability::Reliable {
@@ -378,26 +386,18 @@ pub fn reader_qos(offered: &[QosProfile]) -> QosPolicies {
         } else {
             policy::Durability::Volatile
         })
-        .history(policy::History::KeepLast {
-            depth: READER_DEPTH,
-        })
-        .build()
+        .history(policy::History::KeepLast { depth })
 }
 
 /// The QoS a player publishes a recorded topic with, as `ros2 bag play` adapts it to the
 /// recorded offers: best effort if every recorded publisher was (a best-effort writer never
-/// matches a reliable reader, so mixed offers play reliable), transient local if all were, the deepest recorded history (10 when none is known). No recorded profile:
-/// reliable, volatile, keep last 10 (rclcpp's default). A reliable writer never blocks the
-/// player: when a reader stops acknowledging, writing fails at once.
+/// matches a reliable reader, so mixed offers play reliable), transient local if all were, the
+/// deepest recorded history (10 when none is known). No recorded profile: reliable, volatile,
+/// keep last 10 (rclcpp's default). A reliable writer never blocks the player: when a reader
+/// stops acknowledging, writing fails at once.
 pub fn writer_qos(recorded: &[QosProfile]) -> QosPolicies {
-    let best_effort = !recorded.is_empty()
-        && recorded
-            .iter()
-            .all(|p| p.reliability == Reliability::BestEffort);
-    let transient = !recorded.is_empty()
-        && recorded
-            .iter()
-            .all(|p| p.durability == Durability::TransientLocal);
+    let best_effort = every(recorded, |p| p.reliability == Reliability::BestEffort);
+    let transient = every(recorded, |p| p.durability == Durability::TransientLocal);
     let depth = recorded
         .iter()
         .filter(|p| p.history == History::KeepLast && p.depth > 0)
@@ -405,20 +405,7 @@ pub fn writer_qos(recorded: &[QosProfile]) -> QosPolicies {
         .max()
         .unwrap_or(10)
         .min(i32::MAX as u64) as i32;
-    let mut b = QosPolicyBuilder::new()
-        .reliability(if best_effort {
-            policy::Reliability::BestEffort
-        } else {
-            policy::Reliability::Reliable {
-                max_blocking_time: DdsDuration::ZERO,
-            }
-        })
-        .durability(if transient {
-            policy::Durability::TransientLocal
-        } else {
-            policy::Durability::Volatile
-        })
-        .history(policy::History::KeepLast { depth });
+    let mut b = endpoint_qos(!best_effort, transient, depth);
     // Deadline and lifespan as recorded when every profile gives the same finite value.
     if let Some(first) = recorded.first() {
         if recorded.iter().all(|p| p.deadline == first.deadline) {
