@@ -147,15 +147,23 @@ fn fields_skipped(reader: &BagReader) -> (i64, u64) {
         })
         .filter(|(_, s)| s.name == "sim_camera")
         .filter_map(|(stamp, s)| {
-            s.values
-                .iter()
-                .find(|kv| kv.key == "fields_skipped")
-                .and_then(|kv| kv.value.parse().ok())
+            s.value("fields_skipped")
+                .and_then(|v| v.parse().ok())
                 .map(|count| (stamp, count))
         })
         .collect();
     assert!(!counts.is_empty(), "no sim_camera diagnostics in the bag");
     counts[counts.len() - 1]
+}
+
+/// The simulated robot and camera, publishing for a second already.
+fn robot_and_camera(domain: u16) -> [Running; 2] {
+    let cell = [
+        Running::spawn(&mut command("sim_joint_state", domain)),
+        Running::spawn(&mut command("sim_camera", domain)),
+    ];
+    std::thread::sleep(Duration::from_secs(1));
+    cell
 }
 
 #[test]
@@ -164,9 +172,7 @@ fn record_keeps_up_with_images_and_joint_states_and_closes_the_bag_on_sigint() {
     let domain = 177;
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("recorded");
-    let _robot = Running::spawn(&mut command("sim_joint_state", domain));
-    let _camera = Running::spawn(&mut command("sim_camera", domain));
-    std::thread::sleep(Duration::from_secs(1));
+    let _cell = robot_and_camera(domain);
     let mut record = Running::spawn(
         command("edge_servo", domain)
             .arg("record")
@@ -234,9 +240,7 @@ fn a_killed_recorder_leaves_a_bag_that_reads_to_its_last_chunk_and_repairs() {
     let domain = 178;
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("killed");
-    let _robot = Running::spawn(&mut command("sim_joint_state", domain));
-    let _camera = Running::spawn(&mut command("sim_camera", domain));
-    std::thread::sleep(Duration::from_secs(1));
+    let _cell = robot_and_camera(domain);
     let mut record = Running::spawn(
         command("edge_servo", domain)
             .args(["record", "/joint_states", "/camera/image_raw", "--out"])
