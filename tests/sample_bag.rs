@@ -85,6 +85,10 @@ fn replay(out: &Path) {
         .arg(Path::new(ROOT).join("bags/sample"))
         .args([
             "--clock",
+            // At half speed a stall of the player (130 ms seen under load) bunches half as many
+            // cycles of joint states and images, whose order decides which cycle an image shapes.
+            "--rate",
+            "0.5",
             "--wait-for-subscribers=10",
             "--quiet",
             "--topics",
