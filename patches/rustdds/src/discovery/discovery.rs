@@ -733,6 +733,11 @@ impl Discovery {
       );
       match self.poll.poll(&mut events, Some(poll_timeout)) {
         Ok(_) => (),
+        // EINTR after a stop and continue of the process (see dp_event_loop): poll again,
+        // as after a timeout.
+        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {
+          debug!("Discovery poll interrupted (EINTR), polling again");
+        }
         Err(e) => {
           error!("Failed in waiting of poll in discovery. {e:?}");
           return;

@@ -305,6 +305,12 @@ impl DPEventLoop {
       let poll_timeout = timeout_until(ev_wrapper.shared_timer.borrow().next_deadline(), idle_cap);
       match ev_wrapper.poll.poll(&mut events, Some(poll_timeout)) {
         Ok(_) => {}
+        // epoll_wait fails with EINTR after the process was stopped and continued (SIGSTOP or
+        // SIGTSTP then SIGCONT, a debugger attaching, suspend), even without signal handlers
+        // (signal(7)). Nothing is wrong: go on as after a timeout (`events` is empty).
+        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {
+          debug!("dp_event_loop poll interrupted (EINTR), polling again");
+        }
         Err(e) => {
           error!("dp_event_loop poll failed: {e:?}");
           break;
