@@ -14,6 +14,8 @@ use crate::camera::CameraIntrinsics;
 use crate::cell::{self, CellParams};
 use crate::edge::{EdgeParams, PredictionParams};
 use crate::feedforward::FeedforwardGains;
+use crate::nodes::impedance_trajectory::SupervisionParams;
+use crate::nodes::joint_feedforward::CommandParams;
 use crate::params::{self, ParamFile, ParamsError};
 use crate::render::RenderParams;
 use crate::robot::SimRobotParams;
@@ -27,6 +29,11 @@ pub struct SimJointStateConfig {
     pub cell: CellParams,
     #[serde(flatten)]
     pub robot: SimRobotParams,
+    /// Be the cell's clock: publish `/clock` every cycle in the simulated world's time (from
+    /// the wall time at start) and stamp the joint states with it, and when this process is
+    /// descheduled let the world pause instead of running the missed cycles at once, as Gazebo
+    /// and ros2_control's mock hardware do. The other nodes then run with `use_sim_time`.
+    pub publish_clock: bool,
 }
 
 /// `sim_camera`: renders the layout from the camera pose at each exposure.
@@ -95,6 +102,9 @@ pub struct ImpedanceTrajectoryConfig {
     pub trajectory: TrajectoryParams,
     /// How the points of an observation become the sensed path.
     pub prediction: PredictionParams,
+    /// divergence_threshold, rest_velocity, rest_cycles: when the robot no longer follows.
+    #[serde(flatten)]
+    pub supervision: SupervisionParams,
 }
 
 /// `joint_feedforward`: eq. (1), one command per cycle.
@@ -110,9 +120,11 @@ pub struct JointFeedforwardConfig {
     /// (ros2_control forward_command_controller); `joint_trajectory`: the compensated trajectory
     /// on /joint_trajectory_controller/joint_trajectory (joint_trajectory_controller).
     pub output: String,
-    /// Control cycle [s].
-    pub cycle_time: f64,
-    /// With no joint state for this long the node stops commanding [s].
+    /// cycle_time, command_deadline, stop_acceleration_fraction, rejoin_tolerance,
+    /// max_missed_cycles: the command stage.
+    #[serde(flatten)]
+    pub command: CommandParams,
+    /// With no joint state for this long the node reports that it stopped commanding [s].
     pub joint_state_timeout: f64,
 }
 
@@ -122,7 +134,7 @@ impl Default for JointFeedforwardConfig {
             cell: CellParams::default(),
             gains: FeedforwardGains::default(),
             output: "forward_command".into(),
-            cycle_time: 0.012,
+            command: CommandParams::default(),
             joint_state_timeout: 0.1,
         }
     }
@@ -335,6 +347,7 @@ impl NodeConfig for ImpedanceTrajectoryConfig {
     fn validate(&self, share: &Path) -> Result<(), String> {
         cell_ok(&self.cell, share)?;
         self.trajectory.validate().map_err(|e| e.to_string())?;
+        self.supervision.validate().map_err(|e| e.to_string())?;
         self.prediction.validate().map_err(|e| e.to_string())
     }
 
@@ -349,6 +362,10 @@ impl NodeConfig for ImpedanceTrajectoryConfig {
                 | "max_acceleration"
                 | "joint_acceleration_fraction"
                 | "stop_deceleration"
+                | "resume_on_edge"
+                | "divergence_threshold"
+                | "rest_velocity"
+                | "rest_cycles"
         ) || name.starts_with("prediction.")
     }
 }
@@ -363,14 +380,9 @@ impl NodeConfig for JointFeedforwardConfig {
                 self.output
             ));
         }
-        if !(self.cycle_time.is_finite() && (0.0001..=0.1).contains(&self.cycle_time)) {
-            return Err(format!(
-                "cycle_time = {} s must be in [0.0001, 0.1]",
-                self.cycle_time
-            ));
-        }
+        self.command.validate().map_err(|e| e.to_string())?;
         if !(self.joint_state_timeout.is_finite()
-            && self.joint_state_timeout >= self.cycle_time
+            && self.joint_state_timeout >= self.command.cycle_time
             && self.joint_state_timeout <= 10.0)
         {
             return Err(format!(

@@ -169,6 +169,11 @@ impl JointFeedforward {
         Ok(JointFeedforward { k })
     }
 
+    /// K_1..K_{n_d}: `gains()[i - 1]` holds K_i for the six joints.
+    pub fn gains(&self) -> &[JointVector] {
+        &self.k
+    }
+
     /// Preview horizon n_d in cycles.
     pub fn n_d(&self) -> usize {
         self.k.len()

@@ -15,6 +15,7 @@ pub mod joint_history;
 pub mod kinematics;
 pub mod layout;
 pub mod metrics;
+pub mod nodes;
 pub mod params;
 pub mod plot;
 pub mod reference;

@@ -204,6 +204,32 @@ impl ReferenceMotion {
         }
     }
 
+    /// The time of the pass that `near` lies in (clamped to it) at which the reference is
+    /// closest to `p` (its projection on the line) [s].
+    pub fn time_nearest(&self, p: &Vector3<f64>, near: f64) -> f64 {
+        let near = near.max(0.0);
+        let pass = (near / self.pass_time).floor();
+        let along = (p - self.start)
+            .dot(&self.direction)
+            .clamp(0.0, self.length);
+        let s = if (pass as u64).is_multiple_of(2) {
+            along
+        } else {
+            self.length - along
+        };
+        // The distance within a pass grows with time: bisection.
+        let (mut lo, mut hi) = (0.0, self.pass_time);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if self.profile(mid).0 < s {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        pass * self.pass_time + 0.5 * (lo + hi)
+    }
+
     /// Tool centre point pose at time `t`.
     pub fn pose(&self, t: f64) -> Isometry3<f64> {
         Isometry3::from_parts(Translation3::from(self.state(t).position), self.orientation)

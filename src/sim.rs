@@ -14,16 +14,18 @@ use crate::config::{
     EdgeExtractorConfig, ImpedanceTrajectoryConfig, JointFeedforwardConfig, SimCameraConfig,
     SimJointStateConfig,
 };
-use crate::edge::{predict_edge_x, EdgeError, EdgeExtractor, EdgePoint};
-use crate::feedforward::{FeedforwardError, JointFeedforward};
+use crate::edge::{EdgeError, EdgeExtractor, EdgePoint};
+use crate::feedforward::FeedforwardError;
 use crate::image::ImageView;
 use crate::joint_history::{JointHistoryError, JointStateHistory};
 use crate::kinematics::{JointVector, N_JOINTS};
 use crate::layout::Layout;
 use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
+use crate::nodes::impedance_trajectory::TrajectoryNode;
+use crate::nodes::joint_feedforward::{CommandCounters, CommandError, CommandStage};
 use crate::render::{RenderError, Renderer};
 use crate::robot::{RobotError, SimulatedRobot};
-use crate::trajectory::{Mode, TrajectoryCounters, TrajectoryError, TrajectoryGenerator};
+use crate::trajectory::{Mode, TrajectoryCounters, TrajectoryError};
 
 /// Why a simulation could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +44,8 @@ pub enum SimError {
     Trajectory(#[from] TrajectoryError),
     #[error(transparent)]
     Feedforward(#[from] FeedforwardError),
+    #[error(transparent)]
+    Command(#[from] CommandError),
     #[error(transparent)]
     Robot(#[from] RobotError),
     #[error(transparent)]
@@ -143,6 +147,8 @@ pub struct SimulationResult {
     pub first_failure: Option<String>,
     /// Joint limits the simulated robot had to enforce (integration steps, per joint).
     pub robot_accel_saturation: [u64; N_JOINTS],
+    /// What the command stage did.
+    pub command: CommandCounters,
 }
 
 /// A short name for a layout: its file name without the extension.
@@ -155,6 +161,7 @@ pub fn layout_label(layout: &Layout) -> String {
 
 /// An image waiting to be used.
 struct Pending {
+    exposure: f64,
     ready: f64,
     points: Vec<EdgePoint>,
 }
@@ -184,8 +191,19 @@ pub fn run(
     let camera = CameraModel::new(setup.camera.camera.clone())?;
     let mut renderer = Renderer::new(camera.clone(), setup.camera.render.clone())?;
     let mut extractor = EdgeExtractor::new(setup.extractor.edge.clone())?;
-    let mut generator = TrajectoryGenerator::new(&setup.trajectory.trajectory, &cell)?;
-    let feedforward = JointFeedforward::new(&setup.feedforward.gains, &names)?;
+    let mut node = TrajectoryNode::new(
+        &setup.trajectory.trajectory,
+        &setup.trajectory.prediction,
+        &setup.trajectory.supervision,
+        &cell,
+        setup.camera.period,
+    )?;
+    let mut stage = CommandStage::new(
+        &setup.feedforward.command,
+        &setup.feedforward.gains,
+        &names,
+        &cell.limits.max_acceleration,
+    )?;
     let mut robot = SimulatedRobot::new(&setup.robot.robot, cell.limits.clone(), cell.start)?;
 
     let history_len = ((setup.extractor.joint_history / t0).ceil() as usize).max(4);
@@ -194,7 +212,8 @@ pub fn run(
     let (w, h) = (camera.width(), camera.height());
     let mut image = vec![0u8; (w * h) as usize];
     let mut pending: Vec<Pending> = Vec::new();
-    let mut xs = Vec::new();
+    let mut times = Vec::new();
+    let mut last_out: Option<crate::trajectory::CycleOutput> = None;
 
     let start_delay = setup.trajectory.trajectory.start_delay;
     let duration = start_delay + setup.passes as f64 * cell.reference.pass_duration();
@@ -204,7 +223,6 @@ pub fn run(
     let (mut images, mut failed, mut first_failure) = (0u64, 0u64, None);
     let mut state = robot.measure();
     let mut last_command = cell.start;
-    let extra_steps = (setup.camera.period / t0).ceil() as usize + 2;
 
     for k in 0..cycles {
         let t = k as f64 * t0;
@@ -232,6 +250,7 @@ pub fn run(
                 Ok(points) => {
                     observer.edge(exposure, ready, &pose, points, None);
                     pending.push(Pending {
+                        exposure,
                         ready,
                         points: points.to_vec(),
                     });
@@ -249,20 +268,30 @@ pub fn run(
         if let Some(i) = pending.iter().rposition(|p| p.ready <= t + 1e-12) {
             let obs = pending.swap_remove(i);
             pending.retain(|p| p.ready > t + 1e-12);
-            let (first, positions) = generator.sample_steps(extra_steps);
-            let ys: Vec<f64> = positions.iter().map(|p| p.y).collect();
-            predict_edge_x(&obs.points, &ys, &setup.trajectory.prediction, &mut xs);
-            generator.observe(first, &xs);
+            node.on_observation(obs.exposure, Ok(obs.points));
         }
 
-        let out = generator.update();
-        let command = match out.joints.first() {
-            Some(q0) => feedforward.command(q0, &out.joints[1..]),
-            None => last_command,
-        };
+        let fresh = node.on_joint_state(t, &state.position);
+        if let Some(out) = &fresh {
+            if !out.joints.is_empty() {
+                times.resize(out.joints.len(), 0.0);
+                for (i, time) in times.iter_mut().enumerate() {
+                    *time = i as f64 * t0;
+                }
+                stage.on_trajectory(t, &times, &out.joints)?;
+            }
+            observer.trajectory(t, &out.joints, &out.sensed, &out.positions);
+            last_out = Some(out.clone());
+        }
+        let command = stage
+            .answer(t, &state.position)
+            .map_or(last_command, |a| a.command);
         last_command = command;
-        observer.trajectory(t, &out.joints, &out.sensed, &out.positions);
         observer.command(t, &command);
+        let Some(out) = &last_out else {
+            state = robot.step(&command);
+            continue;
+        };
 
         let actual = cell.ik.fk(&q_true).translation.vector;
         let desired = out.positions.first().copied().unwrap_or(actual);
@@ -304,10 +333,11 @@ pub fn run(
     Ok(SimulationResult {
         trace,
         metrics,
-        counters: *generator.counters(),
+        counters: *node.trajectory_counters(),
         images,
         failed_images: failed,
         first_failure,
         robot_accel_saturation: robot.counters().acceleration,
+        command: *stage.counters(),
     })
 }

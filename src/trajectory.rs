@@ -20,6 +20,7 @@ use nalgebra::{Isometry3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::cell::CellConfig;
+use crate::edge::{predict_edge_x, EdgePoint, PredictionParams};
 use crate::impedance::{self, ImpedanceError, ImpedanceFilter, ImpedanceParams};
 use crate::kinematics::{IkError, IkSolver, JointVector};
 use crate::reference::ReferenceMotion;
@@ -58,6 +59,9 @@ pub struct TrajectoryParams {
     /// Time at rest at the start before the reference motion begins, so the feedforward's
     /// preview can start the robot in time [s].
     pub start_delay: f64,
+    /// After a stop (the edge lost, or a re-synchronisation), resume along the reference as
+    /// soon as an image shows the edge ahead again, accelerating at `stop_deceleration`.
+    pub resume_on_edge: bool,
 }
 
 impl Default for TrajectoryParams {
@@ -69,6 +73,7 @@ impl Default for TrajectoryParams {
             joint_acceleration_fraction: 0.8,
             stop_deceleration: 2.0,
             start_delay: 0.5,
+            resume_on_edge: true,
         }
     }
 }
@@ -128,8 +133,11 @@ pub enum Mode {
     Tracking,
     /// The edge is no longer known for the whole horizon: decelerating along the reference.
     Stopping,
-    /// At rest after a stop; stays until `reset`.
+    /// At rest after a stop; resumes when an image shows the edge ahead again (with
+    /// `resume_on_edge`), or on `reset`.
     Stopped,
+    /// Accelerating back along the reference after a stop.
+    Resuming,
 }
 
 /// One cycle's result.
@@ -167,6 +175,21 @@ pub struct TrajectoryCounters {
     pub unseen_steps: u64,
     pub ik_failures: u64,
     pub stops: u64,
+    /// Resumptions after a stop.
+    pub resumes: u64,
+    /// Cycles committed along the last plan without planning (their joint states came late).
+    pub cycles_skipped: u64,
+    /// Re-synchronisations to the robot at rest.
+    pub resyncs: u64,
+}
+
+/// The last plan: steps `k ..` of the horizon as committed by [`TrajectoryGenerator::update`].
+#[derive(Debug, Clone)]
+struct LastPlan {
+    k: u64,
+    positions: Vec<Vector3<f64>>,
+    rel: Vec<Vector3<f64>>,
+    joints: Vec<JointVector>,
 }
 
 /// The desired-trajectory generator.
@@ -195,6 +218,7 @@ pub struct TrajectoryGenerator {
     store: VecDeque<Option<f64>>,
     /// Last step the store has a seen value for.
     last_seen: Option<u64>,
+    plan: Option<LastPlan>,
     counters: TrajectoryCounters,
     // Buffers reused every cycle.
     sensed_rel: Vec<Vector3<f64>>,
@@ -222,6 +246,7 @@ impl TrajectoryGenerator {
             store_start: 0,
             store: VecDeque::new(),
             last_seen: None,
+            plan: None,
             counters: TrajectoryCounters::default(),
             sensed_rel: vec![Vector3::zeros(); n_i + 2],
             out_rel: vec![Vector3::zeros(); params.filter.n_i + 1],
@@ -280,19 +305,28 @@ impl TrajectoryGenerator {
         }
     }
 
+    /// The rate of the reference one cycle on: falling by `rate_drop` while stopping, rising
+    /// while resuming.
+    fn next_rate(&self, rate: f64) -> f64 {
+        match self.mode {
+            Mode::Tracking => 1.0,
+            Mode::Stopped => 0.0,
+            Mode::Stopping => (rate - self.rate_drop()).max(0.0),
+            Mode::Resuming => (rate + self.rate_drop()).min(1.0),
+        }
+    }
+
     /// Reference time of step `k + i` as the generator plans it now.
     fn tau_at(&self, i: i64) -> f64 {
         let t0 = self.params.filter.cycle_time;
         match self.mode {
             Mode::Tracking => self.tau + i as f64 * t0,
             Mode::Stopped => self.tau,
-            Mode::Stopping => {
-                // The rate keeps falling by `drop` per cycle until it reaches 0.
-                let drop = self.rate_drop();
+            Mode::Stopping | Mode::Resuming => {
                 let mut tau = self.tau;
                 let mut rate = self.rate;
                 for _ in 0..i.max(0) {
-                    rate = (rate - drop).max(0.0);
+                    rate = self.next_rate(rate);
                     tau += rate * t0;
                 }
                 if i < 0 {
@@ -301,6 +335,94 @@ impl TrajectoryGenerator {
                 tau
             }
         }
+    }
+
+    /// Advances the reference by one cycle.
+    fn advance_reference(&mut self) {
+        let t0 = self.params.filter.cycle_time;
+        match self.mode {
+            Mode::Tracking => self.tau += t0,
+            Mode::Stopped => {}
+            Mode::Stopping | Mode::Resuming => {
+                self.rate = self.next_rate(self.rate);
+                self.tau += self.rate * t0;
+                if self.mode == Mode::Stopping && self.rate == 0.0 {
+                    self.mode = Mode::Stopped;
+                } else if self.mode == Mode::Resuming && self.rate == 1.0 {
+                    self.mode = Mode::Tracking;
+                }
+            }
+        }
+    }
+
+    /// The position the last plan committed for the next cycle, if it reaches that far.
+    pub fn planned_position(&self) -> Option<Vector3<f64>> {
+        let plan = self.plan.as_ref()?;
+        let j = self.k.checked_sub(plan.k)? as usize;
+        plan.joints.get(j)?;
+        plan.positions.get(j).copied()
+    }
+
+    /// Commits the next cycle as the last plan has it, without planning: for a cycle whose joint
+    /// state came too late (the command stage bridged it from that plan's preview, so this
+    /// keeps the generator where the robot was commanded). False, and nothing changes, when the
+    /// cycle lies beyond the plan's joint angles (the command stage's preview ran out: it stopped
+    /// the arm, and the generator must re-synchronise, [`Self::resync_at_rest`]).
+    pub fn skip(&mut self) -> bool {
+        let Some(plan) = &self.plan else {
+            return false;
+        };
+        let Some(j) = self.k.checked_sub(plan.k).map(|j| j as usize) else {
+            return false;
+        };
+        let (Some(q), Some(p), Some(r)) = (
+            plan.joints.get(j).copied(),
+            plan.positions.get(j).copied(),
+            plan.rel.get(j).copied(),
+        ) else {
+            return false;
+        };
+        self.history_rel = [self.history_rel[1], r];
+        self.history_abs = [self.history_abs[1], p];
+        self.q = q;
+        self.advance_reference();
+        self.k += 1;
+        self.counters.cycles += 1;
+        self.counters.cycles_skipped += 1;
+        true
+    }
+
+    /// The tool centre point of the joint angles `q` (base frame) [m].
+    pub fn tool_position(&self, q: &JointVector) -> Vector3<f64> {
+        self.ik.fk(q).translation.vector
+    }
+
+    /// A cycle in which the generator plans nothing (it waits for the robot to come to rest).
+    pub fn idle(&mut self) {
+        self.k += 1;
+    }
+
+    /// Starts over from the robot at rest at `q` (measured joint angles), after it stopped off
+    /// the plan (the command stage ran out of preview, held after its own stall, or the robot
+    /// was stopped): the reference time becomes that of the nearest point of the current pass,
+    /// the edge offset where the tool is, the mode [`Mode::Stopped`] (tracking resumes with the
+    /// next image that shows the edge ahead), and what was seen is forgotten (it was sampled
+    /// along the old schedule).
+    pub fn resync_at_rest(&mut self, q: &JointVector) {
+        let p = self.ik.fk(q).translation.vector;
+        if self.tau >= 0.0 {
+            self.tau = self.reference.time_nearest(&p, self.tau);
+        }
+        let r = self.reference.state(self.tau.max(0.0)).position;
+        self.history_rel = [p - r; 2];
+        self.history_abs = [p; 2];
+        self.q = *q;
+        self.rate = 0.0;
+        self.mode = Mode::Stopped;
+        self.store.clear();
+        self.last_seen = None;
+        self.plan = None;
+        self.counters.resyncs += 1;
     }
 
     fn rate_drop(&self) -> f64 {
@@ -329,6 +451,46 @@ impl TrajectoryGenerator {
             })
             .collect();
         (first, positions)
+    }
+
+    /// Takes the edge points of one image (base frame, any order, non-finite ones dropped) for
+    /// the steps k - 1 .. k + n_i + `extra` (`extra` covers the cycles until the next image):
+    /// the edge x at the reference's y of each step (section 2.3, [`predict_edge_x`]), then
+    /// [`Self::observe`]. After a stop, with `resume_on_edge`, an image that shows the edge over
+    /// the whole horizon ahead resumes the motion: it is sampled along the reference
+    /// accelerating again. `xs` is a buffer for the prediction.
+    pub fn observe_points(
+        &mut self,
+        points: &mut Vec<EdgePoint>,
+        prediction: &PredictionParams,
+        extra: usize,
+        xs: &mut Vec<Option<f64>>,
+    ) {
+        // Points must be finite and ordered by y for the prediction.
+        points.retain(|p| p.point.coords.iter().all(|v| v.is_finite()));
+        points.sort_by(|a, b| a.point.y.total_cmp(&b.point.y));
+        let before = (self.mode, self.rate);
+        let resume =
+            self.params.resume_on_edge && matches!(self.mode, Mode::Stopping | Mode::Stopped);
+        if resume {
+            self.mode = Mode::Resuming;
+        }
+        let (first, positions) = self.sample_steps(extra);
+        let ys: Vec<f64> = positions.iter().map(|p| p.y).collect();
+        predict_edge_x(points, &ys, prediction, xs);
+        if resume {
+            let horizon = self.k + self.params.filter.n_i as u64;
+            let sees_ahead = xs
+                .iter()
+                .rposition(Option::is_some)
+                .is_some_and(|last| first + last as u64 >= horizon);
+            if !sees_ahead {
+                (self.mode, self.rate) = before;
+                return;
+            }
+            self.counters.resumes += 1;
+        }
+        self.observe(first, xs);
     }
 
     /// Takes the edge seen in one image: `edge_x[j]` is the edge x at the reference position of
@@ -390,7 +552,7 @@ impl TrajectoryGenerator {
         let k = self.k;
 
         // Stop when the horizon runs past what was seen (or nothing was ever seen).
-        if self.mode == Mode::Tracking {
+        if matches!(self.mode, Mode::Tracking | Mode::Resuming) {
             let seen_ahead = self.last_seen.is_some_and(|l| l >= k);
             if !seen_ahead && self.tau >= 0.0 {
                 self.mode = Mode::Stopping;
@@ -401,7 +563,9 @@ impl TrajectoryGenerator {
         // Sensed edge for steps k - 1 .. k + n_i; while not tracking the edge offset is held.
         let mut raw: Vec<Option<f64>> = (0..n_i + 2)
             .map(|j| match self.mode {
-                Mode::Tracking => (k + j as u64).checked_sub(1).and_then(|l| self.stored(l)),
+                Mode::Tracking | Mode::Resuming => {
+                    (k + j as u64).checked_sub(1).and_then(|l| self.stored(l))
+                }
                 _ => None,
             })
             .collect();
@@ -482,18 +646,13 @@ impl TrajectoryGenerator {
             self.history_abs = [self.history_abs[1], self.history_abs[1]];
         }
 
-        // Advance the reference.
-        match self.mode {
-            Mode::Tracking => self.tau += t0,
-            Mode::Stopping => {
-                self.rate = (self.rate - self.rate_drop()).max(0.0);
-                self.tau += self.rate * t0;
-                if self.rate == 0.0 {
-                    self.mode = Mode::Stopped;
-                }
-            }
-            Mode::Stopped => {}
-        }
+        self.plan = (!joints.is_empty()).then(|| LastPlan {
+            k,
+            positions: positions.clone(),
+            rel: self.out_rel.clone(),
+            joints: joints.clone(),
+        });
+        self.advance_reference();
         self.k += 1;
         self.counters.cycles += 1;
         CycleOutput {

@@ -71,7 +71,7 @@ fn every_file_in_params_loads_for_its_node() {
                     config::load(&share, "joint_feedforward", &files, &[]).unwrap();
                 let cell = CellConfig::from_params(&f.cell, &share).unwrap();
                 JointFeedforward::new(&f.gains, &cell.model.joint_names()).unwrap();
-                assert_eq!((f.gains.n_d, f.cycle_time), (45, 0.004));
+                assert_eq!((f.gains.n_d, f.command.cycle_time), (45, 0.004));
             }
             other => panic!("params/{other}.yaml is not covered by this test"),
         }

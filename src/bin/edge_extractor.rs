@@ -28,6 +28,9 @@ fn main() -> ExitCode {
     edge_servo::ros::node::main_of("edge_extractor", run)
 }
 
+/// Images that stopped for this long, after they had come, are an ERROR.
+const INPUT_TIMEOUT: Duration = Duration::from_millis(500);
+
 /// Counters for `/diagnostics`.
 #[derive(Default)]
 struct Counters {
@@ -62,6 +65,7 @@ fn run() -> Result<()> {
     let mut latency = Window::new(1000);
     let mut next_diag = Instant::now();
     let mut trace = Trace::from_env("edge_extractor");
+    let mut last_image: Option<Instant> = None;
 
     futures::executor::block_on(async {
         let mut image_stream = Box::pin(images.async_stream());
@@ -74,6 +78,7 @@ fn run() -> Result<()> {
                     if let Some(Ok((img, _))) = r {
                         trace.event("image", img.header.stamp.to_nanos(), 0);
                         n.images += 1;
+                        last_image = Some(Instant::now());
                         waiting.push_back((img, Instant::now()));
                     }
                 }
@@ -188,7 +193,16 @@ fn run() -> Result<()> {
             }
             if Instant::now() >= next_diag {
                 next_diag = Instant::now() + Duration::from_secs(1);
-                let (level, message) = if camera.is_none() {
+                let silent = last_image.map(|t| t.elapsed());
+                let (level, message) = if silent.is_some_and(|d| d > INPUT_TIMEOUT) {
+                    (
+                        DiagnosticStatus::ERROR,
+                        format!(
+                            "images stopped {:.1} s ago: no edge to publish",
+                            silent.unwrap_or_default().as_secs_f64()
+                        ),
+                    )
+                } else if camera.is_none() {
                     (
                         DiagnosticStatus::WARN,
                         "waiting for camera_info".to_string(),
@@ -214,6 +228,5 @@ fn run() -> Result<()> {
         }
     });
     drop((images, infos, joints, edges));
-    node.shutdown();
-    Ok(())
+    node.shutdown()
 }

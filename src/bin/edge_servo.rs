@@ -272,6 +272,11 @@ struct LaunchArgs {
     /// production cell would.
     #[arg(long, value_name = "PRIORITY")]
     realtime: Option<i32>,
+    /// Run the nodes on the system clock, the simulated robot running the cycles it missed at
+    /// once after it stalls (the old way). By default the robot is the cell's clock (/clock,
+    /// its world pauses when it stalls) and the nodes run with use_sim_time.
+    #[arg(long)]
+    wall_clock: bool,
 }
 
 #[derive(Args)]
@@ -603,6 +608,7 @@ fn launch(args: LaunchArgs) -> Result<()> {
         startup_timeout: 20.0,
         trace: args.trace,
         realtime: args.realtime,
+        wall_clock: args.wall_clock,
     };
     if args.trace {
         let _ = std::fs::remove_dir_all(out.join("trace"));
@@ -626,7 +632,7 @@ fn launch(args: LaunchArgs) -> Result<()> {
         b.finish_and_clear();
     }
     let wall = started.elapsed().as_secs_f64();
-    let (mut metrics, robot) = edge_servo::ros::launch::metrics_from_bag(
+    let (mut metrics, report) = edge_servo::ros::launch::metrics_from_bag(
         &run.bag,
         &cell,
         &setup.layout,
@@ -653,17 +659,49 @@ fn launch(args: LaunchArgs) -> Result<()> {
             if run.interrupted { ", interrupted" } else { "" }
         );
         print_metrics(&metrics);
-        if let Some(r) = robot {
+        if let Some(c) = report.command {
             println!(
-                "  the robot held its last command in {} of {} cycles ({:.1} %: no new command in \
-                 time; {} of them while it caught up after stalling itself); it woke for its own \
-                 cycles up to {:.0} ms late (p99 {:.0} ms){}",
+                "  command stage: {} cycles answered from a fresh trajectory, {} bridged from the \
+                 preview, {} controlled stops ({} cycles stopping or stopped), {} holds after \
+                 missed answers ({} cycles held); the guard acted in {}",
+                c.fresh,
+                c.bridged,
+                c.stops,
+                c.stopping + c.stopped,
+                c.holds,
+                c.holding,
+                c.guard_acted
+            );
+        }
+        if let Some(t) = report.trajectory {
+            if t.stops + t.resyncs > 0 {
+                println!(
+                    "  trajectory: {} stops along the reference (edge lost), {} resumptions, {} \
+                     re-synchronisations to the robot at rest",
+                    t.stops, t.resumes, t.resyncs
+                );
+            }
+        }
+        if let Some(r) = report.robot {
+            println!(
+                "  the robot missed an answer (held its last command) in {} of {} cycles \
+                 ({:.1} %; {} of them while it caught up after stalling itself); it woke for its \
+                 own cycles up to {:.0} ms late (p99 {:.0} ms){}{}",
                 r.cycles_without_command,
                 r.cycles_commanded,
                 100.0 * r.held_fraction(),
                 r.cycles_without_command_catching_up,
                 r.wake_late_max_s * 1e3,
                 r.wake_late_p99_s * 1e3,
+                if r.world_pauses > 0 {
+                    format!(
+                        "; its world paused {} times ({:.0} ms in all)",
+                        r.world_pauses,
+                        r.world_paused_s * 1e3
+                    )
+                } else {
+                    String::new()
+                },
                 r.verdict(setup.trajectory.trajectory.filter.cycle_time)
                     .map_or(String::new(), |v| format!(". {v}"))
             );
@@ -1073,6 +1111,16 @@ fn simulate(args: SimulateArgs) -> Result<()> {
             .unwrap_or_default(),
         result.counters.unseen_steps,
         result.counters.stops
+    );
+    let c = &result.command;
+    println!(
+        "  command stage: {} cycles fresh, {} bridged from the preview, {} stopping, {} held; \
+         the guard acted in {}",
+        c.fresh,
+        c.bridged,
+        c.stopping + c.stopped,
+        c.holding,
+        c.guard_acted
     );
     println!(
         "  wrote {} and {}",

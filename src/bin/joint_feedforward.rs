@@ -1,9 +1,14 @@
-//! `joint_feedforward`: eq. (1) of the paper on each desired trajectory, one joint position
-//! command per cycle on `/forward_position_controller/commands` (std_msgs/Float64MultiArray, the
-//! topic of a ros2_control forward_command_controller, URDF joint order, rad). With
-//! `output: joint_trajectory` it publishes the compensated trajectory on
-//! `/joint_trajectory_controller/joint_trajectory` instead. When joint states stop it stops
-//! commanding; malformed trajectories are dropped and counted.
+//! `joint_feedforward`: the command stage on the robot's cycle. Every joint state (the robot's
+//! tick) gets exactly one command for the robot's next cycle on
+//! `/forward_position_controller/commands` (std_msgs/Float64MultiArray, the topic of a
+//! ros2_control forward_command_controller, URDF joint order, rad): eq. (1) of the paper on the
+//! newest desired trajectory sampled at the tick's stamp, bridged from its preview when the
+//! trajectory of the tick is late or lost, a controlled stop when the preview runs out, and a
+//! last guard on the command's second difference (`edge_servo::nodes::joint_feedforward`). It
+//! answers as soon as the trajectory of the tick arrives, or `command_deadline` after the joint
+//! state. With `output: joint_trajectory` it publishes the compensated trajectory on
+//! `/joint_trajectory_controller/joint_trajectory` instead. Malformed messages are dropped and
+//! counted.
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -11,26 +16,50 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::JointFeedforwardConfig;
-use edge_servo::feedforward::JointFeedforward;
-use edge_servo::ros::convert::{command_message, JointOrder};
-use edge_servo::ros::msg::{DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory};
+use edge_servo::kinematics::JointVector;
+use edge_servo::nodes::joint_feedforward::{CommandStage, Source};
+use edge_servo::ros::convert::{command_message, seconds, JointOrder};
+use edge_servo::ros::msg::{
+    DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory, KeyValue,
+};
 use edge_servo::ros::node::{reliable_qos, RosNode};
 use edge_servo::ros::timing::PeriodStats;
 use edge_servo::ros::topics;
 use edge_servo::ros::trace::Trace;
-use futures::{select, StreamExt};
+use futures::{select, FutureExt, StreamExt};
+use ros2_client::builtin_interfaces::Time;
 
 fn main() -> ExitCode {
     edge_servo::ros::node::main_of("joint_feedforward", run)
 }
 
+/// A tick waiting for its answer.
+struct Pending {
+    stamp: Time,
+    measured: JointVector,
+    /// When the robot published it, on this process's monotonic clock.
+    arrived: Instant,
+}
+
+/// The system clock [ns since the epoch], as DDS source timestamps are.
+fn wall_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
 fn run() -> Result<()> {
     let mut node = RosNode::<JointFeedforwardConfig>::init("joint_feedforward")?;
-    let mut config = node.config();
+    let config = node.config();
     let cell = CellConfig::from_params(&config.cell, node.share())?;
     let names = cell.model.joint_names();
     let order = JointOrder::new(names.clone());
-    let mut feedforward = JointFeedforward::new(&config.gains, &names)?;
+    let mut stage = CommandStage::new(
+        &config.command,
+        &config.gains,
+        &names,
+        &cell.limits.max_acceleration,
+    )?;
     let trajectories = node.subscription::<JointTrajectory>(
         topics::DESIRED_TRAJECTORY,
         &topics::qos(topics::DESIRED_TRAJECTORY),
@@ -44,121 +73,244 @@ fn run() -> Result<()> {
         "/joint_trajectory_controller/joint_trajectory",
         &reliable_qos(10),
     )?;
-    let cycle = config.cycle_time;
+    let cycle = config.command.cycle_time;
+    let deadline = Duration::from_secs_f64(config.command.command_deadline);
     let timeout = Duration::from_secs_f64(config.joint_state_timeout);
+    node.info(&format!(
+        "guard on the command's second difference [rad/s^2]: {:?}",
+        stage
+            .guard_bound_acceleration()
+            .iter()
+            .map(|b| (b * 10.0).round() / 10.0)
+            .collect::<Vec<_>>()
+    ));
 
+    let mut out = Output {
+        order,
+        commands,
+        trajectory_commands,
+        trajectory_output,
+        cycle,
+        period: PeriodStats::new(cycle, 2000),
+        trace: Trace::from_env("joint_feedforward"),
+    };
+    let mut pending: Option<Pending> = None;
     let mut last_joint_state: Option<Instant> = None;
-    let (mut sent, mut received, mut rejected, mut held, mut bad_states) =
-        (0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut last_fresh: Option<Instant> = None;
+    let (mut bad_states, mut bad_trajectories, mut superseded) = (0u64, 0u64, 0u64);
     let mut last_reason = String::new();
-    let mut period = PeriodStats::new(cycle, 2000);
+    let mut next_housekeeping = Instant::now();
     let mut next_diag = Instant::now();
-    let mut trace = Trace::from_env("joint_feedforward");
 
     futures::executor::block_on(async {
         let mut trajectory_stream = Box::pin(trajectories.async_stream());
         let mut joint_stream = Box::pin(joints.async_stream());
-        let mut tick = StreamExt::fuse(async_io::Timer::interval(Duration::from_millis(100)));
-        let mut last_stamp = None;
         while node.running() {
+            let wake_at = pending.as_ref().map_or(next_housekeeping, |p| {
+                (p.arrived + deadline).min(next_housekeeping)
+            });
+            let mut wake = FutureExt::fuse(async_io::Timer::at(wake_at));
             select! {
                 r = joint_stream.next() => {
-                    if let Some(Ok((msg, _))) = r {
-                        match order.joint_state(&msg) {
-                            Ok(_) => last_joint_state = Some(Instant::now()),
-                            Err(e) => {
-                                bad_states += 1;
-                                last_reason = format!("dropped a joint state: {e}");
+                    let Some(Ok((msg, info))) = r else { continue };
+                    match out.order.joint_state(&msg) {
+                        Ok((q, _)) => {
+                            let now = Instant::now();
+                            last_joint_state = Some(now);
+                            // A newer tick before the answer of the last one: that one is
+                            // past (the robot took no command for it), answer the new one.
+                            if pending.is_some() {
+                                superseded += 1;
                             }
+                            // The deadline counts from when the robot published the joint
+                            // state (its DDS source timestamp, when the clocks agree within a
+                            // cycle), so a joint state that came late is answered at once.
+                            let transit = info
+                                .source_timestamp()
+                                .map(|t| (wall_ns() - t.to_nanos()) as f64 * 1e-9)
+                                .filter(|d| (0.0..cycle).contains(d))
+                                .unwrap_or(0.0);
+                            let p = Pending {
+                                stamp: msg.header.stamp,
+                                measured: q,
+                                arrived: now - Duration::from_secs_f64(transit),
+                            };
+                            if stage.has_fresh(seconds(&p.stamp)) {
+                                out.answer(&mut stage, &p);
+                                pending = None;
+                            } else {
+                                pending = Some(p);
+                            }
+                        }
+                        Err(e) => {
+                            bad_states += 1;
+                            last_reason = format!("dropped a joint state: {e}");
                         }
                     }
                 }
                 r = trajectory_stream.next() => {
                     let Some(Ok((msg, _))) = r else { continue };
-                    received += 1;
-                    let points = match order.trajectory(&msg) {
-                        Ok(p) => p,
-                        Err(e) => {
-                            rejected += 1;
-                            last_reason = format!("dropped a trajectory: {e}");
-                            continue;
-                        }
-                    };
-                    if last_joint_state.is_none_or(|t| t.elapsed() > timeout) {
-                        held += 1;
-                        last_reason = "joint states stopped: not commanding".into();
+                    let times: Vec<f64> =
+                        msg.points.iter().map(|p| p.time_from_start.as_secs_f64()).collect();
+                    let taken = out
+                        .order
+                        .trajectory(&msg)
+                        .map_err(|e| e.to_string())
+                        .and_then(|points| {
+                            stage
+                                .on_trajectory(seconds(&msg.header.stamp), &times, &points)
+                                .map_err(|e| e.to_string())
+                        });
+                    if let Err(e) = taken {
+                        bad_trajectories += 1;
+                        last_reason = format!("dropped a trajectory: {e}");
                         continue;
                     }
-                    if trajectory_output {
-                        let compensated: Vec<_> = (0..points.len())
-                            .map(|i| feedforward.command(&points[i], &points[i + 1..]))
-                            .collect();
-                        let dt = msg.points.get(1).map_or(cycle, |p| p.time_from_start.as_secs_f64());
-                        let _ = trajectory_commands.publish(order.to_trajectory(msg.header.stamp, &compensated, dt));
-                    } else {
-                        let q = feedforward.command(&points[0], &points[1..]);
-                        let _ = commands.publish(command_message(&q));
-                    }
-                    trace.event("command", msg.header.stamp.to_nanos(), 0);
-                    sent += 1;
-                    // A replan re-sends the command of the same cycle: count periods once.
-                    if last_stamp != Some(msg.header.stamp) {
-                        period.tick(Instant::now());
-                        last_stamp = Some(msg.header.stamp);
+                    if let Some(p) = pending.take_if(|p| stage.has_fresh(seconds(&p.stamp))) {
+                        out.answer(&mut stage, &p);
                     }
                 }
-                _ = tick.next() => {
-                    node.poll_clock();
-                    if let Some(c) = node.poll_config() {
-                        match JointFeedforward::new(&c.gains, &names) {
-                            Ok(f) => {
-                                feedforward = f;
-                                config = c;
-                                node.info("feedforward gains changed");
-                            }
-                            Err(e) => node.warn(&format!("gains not applied: {e}")),
+                _ = wake => {}
+            }
+            let now = Instant::now();
+            if let Some(p) = pending.take_if(|p| now >= p.arrived + deadline) {
+                out.answer(&mut stage, &p);
+            }
+            if stage.last_source() == Some(Source::Fresh) {
+                last_fresh = Some(now);
+            }
+            if let Some(why) = stage.take_rejection() {
+                last_reason = why;
+            }
+            if now < next_housekeeping {
+                continue;
+            }
+            next_housekeeping = now + Duration::from_millis(100);
+            node.poll_clock();
+            if let Some(c) = node.poll_config() {
+                match stage.set_gains(&c.gains, &names) {
+                    Ok(()) => node.info(&format!(
+                        "feedforward gains changed; guard [rad/s^2]: {:?}",
+                        stage.guard_bound_acceleration().as_slice()
+                    )),
+                    Err(e) => node.warn(&format!("gains not applied: {e}")),
+                }
+            }
+            if now < next_diag {
+                continue;
+            }
+            next_diag = now + Duration::from_secs(1);
+            let since_fresh = last_fresh.map_or("no trajectory yet".to_string(), |t| {
+                format!(
+                    "no fresh trajectory for {:.0} ms",
+                    1e3 * t.elapsed().as_secs_f64()
+                )
+            });
+            let (level, message) = match (last_joint_state, stage.last_source()) {
+                (None, _) => (
+                    DiagnosticStatus::WARN,
+                    "waiting for joint states".to_string(),
+                ),
+                (Some(t), _) if t.elapsed() > timeout => (
+                    DiagnosticStatus::ERROR,
+                    format!(
+                        "joint states stopped {:.1} s ago: not commanding",
+                        t.elapsed().as_secs_f64()
+                    ),
+                ),
+                (_, None) => (
+                    DiagnosticStatus::WARN,
+                    format!(
+                        "waiting for a trajectory that starts at the robot's position ({})",
+                        if last_reason.is_empty() {
+                            "none yet"
+                        } else {
+                            &last_reason
                         }
-                    }
-                }
-            }
-            if Instant::now() >= next_diag {
-                next_diag = Instant::now() + Duration::from_secs(1);
-                let stale = last_joint_state.is_none_or(|t| t.elapsed() > timeout);
-                let (level, message) = if stale && received > 0 {
-                    (
-                        DiagnosticStatus::ERROR,
-                        "joint states stopped: not commanding".to_string(),
-                    )
-                } else if last_joint_state.is_none() {
-                    (
-                        DiagnosticStatus::WARN,
-                        "waiting for joint states".to_string(),
-                    )
-                } else if !last_reason.is_empty() {
+                    ),
+                ),
+                (_, Some(Source::Stopping)) => (
+                    DiagnosticStatus::ERROR,
+                    format!(
+                        "{since_fresh}: the preview ran out, stopping the arm within its limits"
+                    ),
+                ),
+                (_, Some(Source::Stopped)) => (
+                    DiagnosticStatus::ERROR,
+                    format!("{since_fresh}: stopped at rest"),
+                ),
+                (_, Some(Source::Holding)) => (
+                    DiagnosticStatus::ERROR,
+                    format!(
+                        "holding the robot's last command after {} unanswered cycles, until a \
+                         trajectory from there arrives",
+                        stage.counters().missed
+                    ),
+                ),
+                (_, Some(Source::Bridged)) => (
+                    DiagnosticStatus::WARN,
+                    format!("{since_fresh}: bridging from the preview"),
+                ),
+                (_, Some(Source::Fresh)) if !last_reason.is_empty() => {
                     (DiagnosticStatus::WARN, std::mem::take(&mut last_reason))
-                } else {
-                    (DiagnosticStatus::OK, "commanding".to_string())
-                };
-                node.diagnostics(
-                    level,
-                    &message,
-                    &[
-                        ("commands", sent.to_string()),
-                        ("trajectories", received.to_string()),
-                        ("trajectories_rejected", rejected.to_string()),
-                        ("trajectories_held_no_joint_states", held.to_string()),
-                        ("joint_states_dropped", bad_states.to_string()),
-                        ("n_d", config.gains.n_d.to_string()),
-                        (
-                            "command_period_deviation_p50_p99_max_us",
-                            period.deviation.summary_us(),
-                        ),
-                    ],
-                );
-            }
+                }
+                (_, Some(Source::Fresh)) => (DiagnosticStatus::OK, "commanding".to_string()),
+            };
+            last_reason.clear();
+            let mut values = DiagnosticStatus::key_values(stage.counters());
+            let extra = [
+                ("trajectories_dropped", bad_trajectories.to_string()),
+                ("joint_states_dropped", bad_states.to_string()),
+                ("ticks_superseded", superseded.to_string()),
+                ("n_d", config.gains.n_d.to_string()),
+                (
+                    "guard_bound_radps2",
+                    format!("{:?}", stage.guard_bound_acceleration().as_slice()),
+                ),
+                (
+                    "command_period_deviation_p50_p99_max_us",
+                    out.period.deviation.summary_us(),
+                ),
+            ];
+            values.extend(extra.into_iter().map(|(key, value)| KeyValue {
+                key: key.into(),
+                value,
+            }));
+            node.diagnostics_values(level, &message, values);
         }
     });
-    drop((trajectories, joints, commands, trajectory_commands));
-    node.shutdown();
-    Ok(())
+    drop(out);
+    drop((trajectories, joints));
+    node.shutdown()
+}
+
+/// Where the answers go.
+struct Output {
+    order: JointOrder,
+    commands: ros2_client::dds::Publisher<Float64MultiArray>,
+    trajectory_commands: ros2_client::dds::Publisher<JointTrajectory>,
+    trajectory_output: bool,
+    cycle: f64,
+    period: PeriodStats,
+    trace: Trace,
+}
+
+impl Output {
+    /// Answers the tick `p` (once: a tick already answered gets nothing).
+    fn answer(&mut self, stage: &mut CommandStage, p: &Pending) {
+        let t = seconds(&p.stamp);
+        let Some(a) = stage.answer(t, &p.measured) else {
+            return;
+        };
+        if self.trajectory_output {
+            let points = stage.compensated(t, &a.command);
+            let _ = self
+                .trajectory_commands
+                .publish(self.order.to_trajectory(p.stamp, &points, self.cycle));
+        } else {
+            let _ = self.commands.publish(command_message(&a.command));
+        }
+        self.trace.event("command", p.stamp.to_nanos(), 0);
+        self.period.tick(Instant::now());
+    }
 }

@@ -54,6 +54,8 @@ fn run() -> Result<()> {
     let mut next_exposure: Option<f64> = None;
     let (mut published, mut skipped, mut bad_states) = (0u64, 0u64, 0u64);
     let mut last_problem = String::new();
+    // Joint states had come, then stopped: the camera cannot expose (an ERROR).
+    let mut starved = false;
     let mut render_time = edge_servo::ros::timing::Window::new(500);
     let mut next_diag = Instant::now();
     while node.running() {
@@ -73,7 +75,18 @@ fn run() -> Result<()> {
             }
         }
         let now = node.now();
-        let exposure = *next_exposure.get_or_insert_with(|| (now / period).ceil() * period);
+        let mut exposure = *next_exposure.get_or_insert_with(|| (now / period).ceil() * period);
+        // Behind by more than a field (this process stalled): the fields meanwhile are gone, as
+        // a camera's are; go on with the newest one the joint states reach.
+        if let Some(newest) = history.newest() {
+            let behind = ((newest - exposure) / period).floor() - 1.0;
+            if behind >= 1.0 {
+                skipped += behind as u64;
+                exposure += behind * period;
+                next_exposure = Some(exposure);
+                last_problem = format!("{behind} fields skipped: the camera fell behind");
+            }
+        }
         // Render once the joint state after the exposure is here (the pose at the exposure is
         // interpolated), then publish after the readout latency.
         if history.newest().is_some_and(|t| t >= exposure) {
@@ -117,16 +130,20 @@ fn run() -> Result<()> {
                 skipped += (((next - exposure) / period).round() as u64).max(1);
             }
             last_problem = "no joint states: not exposing".into();
+            starved = history.newest().is_some();
             next_exposure = Some(next);
         }
         let wall = Instant::now();
         if wall >= next_diag {
             next_diag = wall + Duration::from_secs(1);
-            let level = if last_problem.is_empty() {
+            let level = if starved {
+                DiagnosticStatus::ERROR
+            } else if last_problem.is_empty() {
                 DiagnosticStatus::OK
             } else {
                 DiagnosticStatus::WARN
             };
+            starved = false;
             let message = if last_problem.is_empty() {
                 "streaming".to_string()
             } else {
@@ -145,6 +162,5 @@ fn run() -> Result<()> {
         }
         std::thread::sleep(Duration::from_micros(500));
     }
-    node.shutdown();
-    Ok(())
+    node.shutdown()
 }

@@ -18,6 +18,7 @@ use crate::cell::CellConfig;
 use crate::kinematics::JointVector;
 use crate::layout::Layout;
 use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
+use crate::nodes::joint_feedforward::CommandCounters;
 use crate::ros::convert::{seconds, JointOrder};
 use crate::ros::msg::{
     DiagnosticArray, DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory,
@@ -56,6 +57,19 @@ pub struct LaunchOptions {
     pub trace: bool,
     /// Run the nodes under SCHED_FIFO at this priority.
     pub realtime: Option<i32>,
+    /// Run the nodes on the system clock, the simulated robot catching up after it stalls (the
+    /// old way), instead of on the robot's `/clock` with `use_sim_time`.
+    pub wall_clock: bool,
+}
+
+/// The `-p` arguments that put `node` on the cell's clock: `sim_joint_state` publishes
+/// `/clock` (and pauses its world when it stalls), every other node follows it.
+pub fn sim_time_args(node: &str) -> &'static str {
+    if node == "sim_joint_state" {
+        "publish_clock:=true"
+    } else {
+        "use_sim_time:=true"
+    }
 }
 
 /// What a launch did.
@@ -103,6 +117,9 @@ fn spawn(opts: &LaunchOptions, node: &str) -> Result<Child> {
     cmd.arg("--ros-args");
     for f in &opts.param_files {
         cmd.arg("--params-file").arg(f);
+    }
+    if !opts.wall_clock {
+        cmd.arg("-p").arg(sim_time_args(node));
     }
     for p in opts.overrides.get(node).into_iter().flatten() {
         cmd.arg("-p").arg(p);
@@ -259,30 +276,31 @@ pub fn run(
 /// cycle, the desired position of that cycle (the last `/edge_servo/desired_path` with its
 /// stamp: replans replace earlier ones), the actual TCP position from the measured joint angles,
 /// the command sent in the cycle and the true edge of `layout`. The reference motion starts
-/// `start_delay` after the first desired trajectory. Also the newest report of the simulated
-/// robot in the bag, if it has one.
+/// `start_delay` after the first desired trajectory. Also what the nodes' newest diagnostics in
+/// the bag report.
 pub fn metrics_from_bag(
     bag: &Path,
     cell: &CellConfig,
     layout: &Layout,
     trajectory: &TrajectoryParams,
     passes: usize,
-) -> Result<(Metrics, Option<RobotReport>)> {
+) -> Result<(Metrics, CellReport)> {
     let reader = BagReader::open(bag)?;
     let order = JointOrder::new(cell.model.joint_names());
-    let mut states: Vec<(i64, JointVector)> = Vec::new();
+    // (stamp [ns], publish time [ns], positions)
+    let mut states: Vec<(i64, u64, JointVector)> = Vec::new();
     let mut desired: BTreeMap<i64, Vector3<f64>> = BTreeMap::new();
     let mut commands: Vec<(u64, JointVector)> = Vec::new();
     let mut first_trajectory: Option<f64> = None;
     let mut hits = 0u64;
-    let mut robot = None;
+    let mut report = CellReport::default();
     for m in reader.messages() {
         let m = m?;
         match m.topic.name.as_str() {
             topics::JOINT_STATES => {
                 let msg: JointState = m.decode()?;
                 if let Ok((q, _)) = order.joint_state(&msg) {
-                    states.push((msg.header.stamp.to_nanos(), q));
+                    states.push((msg.header.stamp.to_nanos(), m.publish_time_ns, q));
                 }
             }
             topics::DESIRED_PATH => {
@@ -299,7 +317,7 @@ pub fn metrics_from_bag(
             topics::COMMANDS => {
                 let msg: Float64MultiArray = m.decode()?;
                 if let Ok(q) = order.command(&msg.data) {
-                    commands.push((m.log_time_ns, q));
+                    commands.push((m.publish_time_ns, q));
                 }
             }
             topics::DIAGNOSTICS => {
@@ -309,14 +327,18 @@ pub fn metrics_from_bag(
                         if let Some(v) = s.value("accel_limit_hits") {
                             hits = v.parse().unwrap_or(hits);
                         }
+                        report.trajectory = s.decode().or(report.trajectory);
                     } else if s.name.ends_with("sim_joint_state") {
-                        robot = RobotReport::from_status(s).or(robot);
+                        report.robot = RobotReport::from_status(s).or(report.robot);
+                    } else if s.name.ends_with("joint_feedforward") {
+                        report.command = s.decode().or(report.command);
                     }
                 }
             }
             _ => {}
         }
     }
+    commands.sort_by_key(|c| c.0);
     let t_first = first_trajectory
         .ok_or_else(|| anyhow!("{}: no desired trajectory recorded", bag.display()))?;
     let t0 = trajectory.filter.cycle_time;
@@ -325,13 +347,18 @@ pub fn metrics_from_bag(
     let mut trace = Vec::new();
     let mut ci = 0;
     let mut command = cell.start;
-    for (stamp, q) in &states {
+    for (i, (stamp, _, q)) in states.iter().enumerate() {
         let Some(d) = desired.get(stamp) else {
             continue;
         };
         let t = &(*stamp as f64 * 1e-9);
-        // The newest command logged before the next cycle.
-        let until = ((t + t0) * 1e9) as u64;
+        // The command of this cycle: the newest sent before the robot published its next
+        // joint state (it takes the newest command, steps, then publishes). Both are the
+        // publishers' DDS source timestamps: on one host, one clock, unlike the times the
+        // recorder received them.
+        let until = states
+            .get(i + 1)
+            .map_or(u64::MAX, |(_, published, _)| *published);
         while ci < commands.len() && commands[ci].0 <= until {
             command = commands[ci].1;
             ci += 1;
@@ -374,7 +401,27 @@ pub fn metrics_from_bag(
         ),
     );
     m.accel_limit_hits = hits;
-    Ok((m, robot))
+    Ok((m, report))
+}
+
+/// What the nodes' last diagnostics of a run say about it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CellReport {
+    pub robot: Option<RobotReport>,
+    /// `joint_feedforward`'s command stage.
+    pub command: Option<CommandCounters>,
+    /// `impedance_trajectory`.
+    pub trajectory: Option<TrajectoryReport>,
+}
+
+/// `impedance_trajectory`'s counters of stops and resumptions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
+pub struct TrajectoryReport {
+    pub stops: u64,
+    pub resumes: u64,
+    pub resyncs: u64,
+    pub divergences: u64,
+    pub cycles_without_joint_state: u64,
 }
 
 /// How the simulated robot fared, from the last `sim_joint_state` diagnostics of a run: the
@@ -391,6 +438,10 @@ pub struct RobotReport {
     /// How late the robot woke for its own cycles against its schedule, p99 and max [s].
     pub wake_late_p99_s: f64,
     pub wake_late_max_s: f64,
+    /// Times the robot's world paused because the simulator itself stalled (on the cell's
+    /// clock), and for how long in all [s].
+    pub world_pauses: u64,
+    pub world_paused_s: f64,
 }
 
 impl RobotReport {
@@ -406,6 +457,11 @@ impl RobotReport {
             cycles_without_command_catching_up: count("cycles_without_command_catching_up")?,
             wake_late_p99_s: p99,
             wake_late_max_s: max,
+            world_pauses: count("world_pauses").unwrap_or(0),
+            world_paused_s: status
+                .value("world_paused_s")
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.0),
         })
     }
 
@@ -421,7 +477,9 @@ impl RobotReport {
             return None;
         }
         Some(
-            if self.cycles_without_command_catching_up > 0 || self.wake_late_max_s > cycle_time {
+            if self.cycles_without_command_catching_up > 0
+                || (self.world_pauses == 0 && self.wake_late_max_s > cycle_time)
+            {
                 "The machine stalled (the robot itself woke more than a cycle late): the command \
                  accelerations and the tracking error above include the cycles held and caught up"
             } else {

@@ -323,6 +323,40 @@ impl DiagnosticStatus {
             .find(|kv| kv.key == key)
             .map(|kv| kv.value.as_str())
     }
+
+    /// The fields of a flat serde struct as key/value pairs (numbers and booleans as their
+    /// text, strings as they are, anything else as JSON): typed counters into a status.
+    pub fn key_values<T: Serialize>(value: &T) -> Vec<KeyValue> {
+        let Ok(serde_json::Value::Object(map)) = serde_json::to_value(value) else {
+            return Vec::new();
+        };
+        map.into_iter()
+            .map(|(key, v)| KeyValue {
+                key,
+                value: match v {
+                    serde_json::Value::String(s) => s,
+                    other => other.to_string(),
+                },
+            })
+            .collect()
+    }
+
+    /// The status's values read back into a flat serde struct (what [`Self::key_values`]
+    /// wrote); None if a field is missing or of another type.
+    pub fn decode<T: serde::de::DeserializeOwned>(&self) -> Option<T> {
+        let map = self
+            .values
+            .iter()
+            .map(|kv| {
+                let v = serde_json::from_str::<serde_json::Value>(&kv.value)
+                    .ok()
+                    .filter(|v| v.is_number() || v.is_boolean() || v.is_array())
+                    .unwrap_or_else(|| serde_json::Value::String(kv.value.clone()));
+                (kv.key.clone(), v)
+            })
+            .collect();
+        serde_json::from_value(serde_json::Value::Object(map)).ok()
+    }
 }
 
 /// `diagnostic_msgs/msg/DiagnosticArray`: the `/diagnostics` message.

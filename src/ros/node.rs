@@ -3,8 +3,7 @@
 //! with validation, `use_sim_time` with `/clock`, logging to `/rosout` and stderr,
 //! `/diagnostics`, and a clean exit on SIGINT and SIGTERM so peers see the node leave.
 //!
-//! What ros2-client leaves to its user, found out in `/work/notes/ros2-client.md` and handled
-//! here: it reads neither `ROS_DOMAIN_ID` nor the localhost-only settings; its own `/clock`
+//! What ros2-client leaves to its user, handled here: it reads neither `ROS_DOMAIN_ID` nor the localhost-only settings; its own `/clock`
 //! listener uses the wrong type for a real ROS `/clock`; a SIGINT must be taken on one thread
 //! with the signals blocked everywhere else before DDS starts its threads.
 
@@ -93,6 +92,120 @@ pub struct RosNode<C: NodeConfig> {
     clock_sub: Option<Subscription<Clock>>,
     logger: NodeLoggingHandle,
     diagnostics: Option<Publisher<DiagnosticArray>>,
+    dds: Arc<DdsWatch>,
+}
+
+/// The threads of this process whose name starts with `prefix`: (thread id, name as /proc
+/// shows it, at most 15 bytes). Linux only; elsewhere none.
+pub fn threads_named(prefix: &str) -> Vec<(u32, String)> {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return Vec::new();
+    };
+    let mut found: Vec<(u32, String)> = tasks
+        .flatten()
+        .filter_map(|t| {
+            let tid = t.file_name().to_str()?.parse().ok()?;
+            let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
+            let comm = comm.trim_end().to_string();
+            comm.starts_with(prefix).then_some((tid, comm))
+        })
+        .collect();
+    found.sort();
+    found
+}
+
+/// Watches the DDS threads of the node's participant: RustDDS runs its event loop ("RustDDS
+/// Participant N event loop") and discovery ("RustDDS discovery thread") on threads of their
+/// own, and if either ends the node can neither send nor receive again while its own loop goes
+/// on. (RustDDS 0.15.1 ended both on EINTR after a stop and continue: `patches/rustdds`; this
+/// catches whatever else may end them.) A thread of its own checks `/proc/self/task` every
+/// 100 ms; `lost()` tells the node's loop, and should that loop not end within
+/// [`DdsWatch::GRACE`], the watch ends the process with exit code 1 itself.
+#[derive(Debug)]
+pub struct DdsWatch {
+    threads: Vec<(u32, String)>,
+    lost: Mutex<Option<String>>,
+    stopping: AtomicBool,
+}
+
+impl DdsWatch {
+    /// How long the node's own loop has to end after the DDS threads are gone.
+    pub const GRACE: Duration = Duration::from_secs(3);
+
+    /// Watches the threads named `RustDDS...` that exist now.
+    pub fn current() -> Self {
+        Self::of(threads_named("RustDDS"))
+    }
+
+    /// Watches these threads (id, name).
+    pub fn of(threads: Vec<(u32, String)>) -> Self {
+        DdsWatch {
+            threads,
+            lost: Mutex::new(None),
+            stopping: AtomicBool::new(false),
+        }
+    }
+
+    /// The watched threads.
+    pub fn threads(&self) -> &[(u32, String)] {
+        &self.threads
+    }
+
+    /// Looks once: which watched threads are gone, as a message, or None while all run.
+    pub fn check(&self) -> Option<String> {
+        let now = threads_named("RustDDS");
+        let gone: Vec<String> = self
+            .threads
+            .iter()
+            .filter(|t| !now.contains(t))
+            .map(|(tid, name)| format!("'{name}' (thread {tid})"))
+            .collect();
+        (!gone.is_empty()).then(|| {
+            format!(
+                "the DDS threads {} ended: the node can no longer send or receive",
+                gone.join(" and ")
+            )
+        })
+    }
+
+    /// Why DDS is lost, once the watch found it.
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().ok().and_then(|l| l.clone())
+    }
+
+    /// Checks every 100 ms on a thread of its own until [`Self::stop`]; when the threads are
+    /// gone it records why and, after [`Self::GRACE`] without a stop, prints it and ends the
+    /// process with exit code 1.
+    pub fn spawn(self: &Arc<Self>, node: String) -> std::io::Result<()> {
+        let watch = self.clone();
+        std::thread::Builder::new()
+            .name("dds-watch".into())
+            .spawn(move || {
+                while !watch.stopping.load(Ordering::SeqCst) {
+                    std::thread::sleep(Duration::from_millis(100));
+                    if watch.stopping.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    if let Some(why) = watch.check() {
+                        if let Ok(mut l) = watch.lost.lock() {
+                            *l = Some(why.clone());
+                        }
+                        std::thread::sleep(Self::GRACE);
+                        if !watch.stopping.load(Ordering::SeqCst) {
+                            eprintln!("[FATAL] [{node}]: {why}; exiting");
+                            std::process::exit(1);
+                        }
+                        return;
+                    }
+                }
+            })
+            .map(|_| ())
+    }
+
+    /// The node is leaving: its DDS threads end on purpose now.
+    pub fn stop(&self) {
+        self.stopping.store(true, Ordering::SeqCst);
+    }
 }
 
 fn block_term_signals() -> libc::sigset_t {
@@ -342,7 +455,18 @@ impl<C: NodeConfig> RosNode<C> {
             clock_sub: None,
             logger,
             diagnostics: None,
+            dds: Arc::new(DdsWatch::current()),
         };
+        if this.dds.threads().len() < 2 {
+            this.warn(&format!(
+                "found {} DDS threads to watch ({:?}), expected the event loop and discovery",
+                this.dds.threads().len(),
+                this.dds.threads()
+            ));
+        }
+        this.dds
+            .spawn(this.fqn.clone())
+            .context("starting the DDS watch thread")?;
         this.clock_sub = Some(this.subscription::<Clock>("/clock", &sensor_qos())?);
         this.diagnostics =
             Some(this.publisher::<DiagnosticArray>("/diagnostics", &reliable_qos(10))?);
@@ -420,9 +544,10 @@ impl<C: NodeConfig> RosNode<C> {
             .map_err(|e| anyhow!("subscription to {topic}: {e:?}"))
     }
 
-    /// False once SIGINT or SIGTERM arrived.
+    /// False once SIGINT or SIGTERM arrived, or the DDS threads are gone (then
+    /// [`Self::shutdown`] returns the error).
     pub fn running(&self) -> bool {
-        self.running.load(Ordering::SeqCst)
+        self.running.load(Ordering::SeqCst) && self.dds.lost.lock().is_ok_and(|l| l.is_none())
     }
 
     /// Whether the node follows `/clock`.
@@ -508,6 +633,22 @@ impl<C: NodeConfig> RosNode<C> {
     /// Publishes one status on `/diagnostics`: the node's name, a level
     /// ([`DiagnosticStatus::OK`] ...), a message and its counters.
     pub fn diagnostics(&self, level: u8, message: &str, values: &[(&str, String)]) {
+        self.diagnostics_values(
+            level,
+            message,
+            values
+                .iter()
+                .map(|(k, v)| KeyValue {
+                    key: (*k).into(),
+                    value: v.clone(),
+                })
+                .collect(),
+        );
+    }
+
+    /// As [`Self::diagnostics`], with the values already as key/value pairs (for example
+    /// [`DiagnosticStatus::key_values`] of a node's counters).
+    pub fn diagnostics_values(&self, level: u8, message: &str, values: Vec<KeyValue>) {
         let Some(publisher) = &self.diagnostics else {
             return;
         };
@@ -516,13 +657,7 @@ impl<C: NodeConfig> RosNode<C> {
             name: self.fqn.trim_start_matches('/').to_string(),
             message: message.into(),
             hardware_id: "edge_servo".into(),
-            values: values
-                .iter()
-                .map(|(k, v)| KeyValue {
-                    key: (*k).into(),
-                    value: v.clone(),
-                })
-                .collect(),
+            values,
         };
         let _ = publisher.publish(DiagnosticArray {
             header: Header {
@@ -534,8 +669,15 @@ impl<C: NodeConfig> RosNode<C> {
     }
 
     /// Leaves the ROS graph cleanly: endpoints, node, spinner, then the participant, with a short
-    /// grace so the last samples and the goodbye reach the peers.
-    pub fn shutdown(mut self) {
+    /// grace so the last samples and the goodbye reach the peers. An error when the node's loop
+    /// ended because its DDS threads were gone (the binary then exits with code 1).
+    pub fn shutdown(mut self) -> Result<()> {
+        if let Some(why) = self.dds.lost() {
+            // Nothing reaches the graph any more: stderr is what is left.
+            self.error(&why);
+            return Err(anyhow!("{why}"));
+        }
+        self.dds.stop();
         self.info("shutting down");
         self.clock_sub = None;
         self.diagnostics = None;
@@ -545,5 +687,58 @@ impl<C: NodeConfig> RosNode<C> {
         }
         std::thread::sleep(Duration::from_millis(100));
         drop(self.ctx.take());
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_dds_watch_sees_a_watched_thread_end() {
+        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let thread = std::thread::Builder::new()
+            .name("RustDDS watch test".into())
+            .spawn(move || {
+                let _ = rx.recv();
+            })
+            .unwrap();
+        // /proc shows the first 15 bytes of a thread's name, once the thread has set it.
+        let mut mine = Vec::new();
+        for _ in 0..200 {
+            mine = threads_named("RustDDS watch t");
+            if !mine.is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(mine.len(), 1, "{mine:?}");
+        let watch = DdsWatch::of(mine);
+        assert_eq!(watch.check(), None);
+        drop(tx);
+        thread.join().unwrap();
+        let why = watch.check().expect("the thread ended");
+        assert!(
+            why.contains("'RustDDS watch t'") && why.contains("can no longer send"),
+            "{why}"
+        );
+    }
+
+    #[test]
+    fn a_participant_runs_an_event_loop_and_discovery_thread() {
+        let before = threads_named("RustDDS");
+        let participant = DomainParticipantBuilder::new(231)
+            .with_only_networks([Ipv4Addr::LOCALHOST])
+            .build()
+            .unwrap();
+        let new: Vec<String> = threads_named("RustDDS")
+            .into_iter()
+            .filter(|t| !before.contains(t))
+            .map(|t| t.1)
+            .collect();
+        assert!(new.iter().any(|n| n == "RustDDS Partici"), "{new:?}");
+        assert!(new.iter().any(|n| n == "RustDDS discove"), "{new:?}");
+        drop(participant);
     }
 }

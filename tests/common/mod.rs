@@ -1,4 +1,7 @@
-//! What several integration tests share.
+//! What several integration tests share (each test binary uses a part of it).
+#![allow(dead_code)]
+
+pub mod cell;
 
 use std::path::Path;
 use std::process::Command;

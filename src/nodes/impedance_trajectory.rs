@@ -1,0 +1,311 @@
+//! `impedance_trajectory` as a plain state machine: edge observations and joint states in, the
+//! desired trajectory of each cycle out ([`TrajectoryGenerator`] does the planning). Times are
+//! the cell's (the messages' stamps) [s]; it reads no clock.
+//!
+//! - Every joint state is a cycle: the newest observation that arrived before it is taken in
+//!   (the edge sampled at the reference's steps of the horizon, [`TrajectoryGenerator::
+//!   observe_points`]), then the cycle is planned. Observations are applied at the next cycle,
+//!   exactly as `edge_servo simulate` does, never by replanning a cycle already published.
+//! - Cycles whose joint state never came (lost, or this node stalled) are committed along the
+//!   last plan ([`TrajectoryGenerator::skip`]): the command stage bridged them from that plan's
+//!   preview, so the generator stays where the robot was commanded.
+//! - Supervision: when the measured tool position is `divergence_threshold` away from where
+//!   the last plan put it, or the cycles missed run past the last plan's preview, the robot is
+//!   no longer following (the command stage stopped it or held it, or the robot itself
+//!   stopped). The node then publishes nothing until the arm is at rest (every joint slower
+//!   than `rest_velocity` for `rest_cycles` cycles) and starts over from there
+//!   ([`TrajectoryGenerator::resync_at_rest`]); the motion resumes with the next image that shows
+//!   the edge ahead.
+
+use serde::{Deserialize, Serialize};
+
+use crate::cell::CellConfig;
+use crate::edge::{EdgePoint, PredictionParams};
+use crate::kinematics::JointVector;
+use crate::trajectory::{
+    CycleOutput, Mode, TrajectoryCounters, TrajectoryError, TrajectoryGenerator, TrajectoryParams,
+};
+
+/// Parameters of the supervision (`impedance_trajectory`'s parameters of the same names).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SupervisionParams {
+    /// The robot is no longer following when its tool is this far from the plan [m].
+    pub divergence_threshold: f64,
+    /// At rest: every joint slower than this [rad/s] ...
+    pub rest_velocity: f64,
+    /// ... for this many cycles in a row.
+    pub rest_cycles: u32,
+}
+
+impl Default for SupervisionParams {
+    fn default() -> Self {
+        SupervisionParams {
+            divergence_threshold: 0.02,
+            rest_velocity: 0.005,
+            rest_cycles: 5,
+        }
+    }
+}
+
+impl SupervisionParams {
+    /// Checks every value; the error names the parameter and its range.
+    pub fn validate(&self) -> Result<(), TrajectoryError> {
+        let bad = |name, value: String, expected| {
+            Err(TrajectoryError::Range {
+                name,
+                value,
+                expected,
+            })
+        };
+        let d = self.divergence_threshold;
+        if !(d.is_finite() && d > 0.0 && d <= 1.0) {
+            return bad("divergence_threshold", d.to_string(), "in (0, 1] m");
+        }
+        let v = self.rest_velocity;
+        if !(v.is_finite() && v > 0.0 && v <= 1.0) {
+            return bad("rest_velocity", v.to_string(), "in (0, 1] rad/s");
+        }
+        if !(1..=1000).contains(&self.rest_cycles) {
+            return bad("rest_cycles", self.rest_cycles.to_string(), "in 1..=1000");
+        }
+        Ok(())
+    }
+}
+
+/// The node's state beyond the generator's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Supervision {
+    /// Planning every cycle.
+    Planning,
+    /// The robot left the plan: waiting for it to come to rest, publishing nothing.
+    WaitingForRest,
+}
+
+/// What the node did so far, for `/diagnostics`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrajectoryNodeCounters {
+    /// Cycles planned (trajectories published).
+    pub cycles: u64,
+    /// Valid observations taken, invalid ones (no edge), and ones older than the newest.
+    pub observations: u64,
+    pub observations_invalid: u64,
+    pub observations_out_of_order: u64,
+    /// Joint states older than the newest.
+    pub joint_states_out_of_order: u64,
+    /// Cycles without a joint state (committed along the last plan).
+    pub cycles_without_joint_state: u64,
+    /// Times the robot left the plan.
+    pub divergences: u64,
+    /// Cycles spent waiting for the robot to come to rest.
+    pub cycles_waiting_for_rest: u64,
+}
+
+/// The trajectory node.
+#[derive(Debug, Clone)]
+pub struct TrajectoryNode {
+    generator: TrajectoryGenerator,
+    prediction: PredictionParams,
+    supervision: SupervisionParams,
+    state: Supervision,
+    still: u32,
+    pending: Option<Vec<EdgePoint>>,
+    newest_exposure: Option<f64>,
+    /// Time between the last two observations' exposures [s].
+    interval: f64,
+    last_stamp: Option<f64>,
+    last_measured: Option<JointVector>,
+    counters: TrajectoryNodeCounters,
+    /// Why the last problem happened, for diagnostics (taken once).
+    last_reason: Option<String>,
+    xs: Vec<Option<f64>>,
+}
+
+impl TrajectoryNode {
+    /// A node at rest at the start of the cell's reference motion. `field_period` is the
+    /// expected time between images [s] until two have been seen.
+    pub fn new(
+        params: &TrajectoryParams,
+        prediction: &PredictionParams,
+        supervision: &SupervisionParams,
+        cell: &CellConfig,
+        field_period: f64,
+    ) -> Result<Self, TrajectoryError> {
+        supervision.validate()?;
+        prediction.validate().map_err(|e| TrajectoryError::Range {
+            name: "prediction",
+            value: e.to_string(),
+            expected: "valid prediction parameters",
+        })?;
+        Ok(TrajectoryNode {
+            generator: TrajectoryGenerator::new(params, cell)?,
+            prediction: prediction.clone(),
+            supervision: supervision.clone(),
+            state: Supervision::Planning,
+            still: 0,
+            pending: None,
+            newest_exposure: None,
+            interval: field_period,
+            last_stamp: None,
+            last_measured: None,
+            counters: TrajectoryNodeCounters::default(),
+            last_reason: None,
+            xs: Vec::new(),
+        })
+    }
+
+    /// Live parameter changes.
+    pub fn set_params(
+        &mut self,
+        params: &TrajectoryParams,
+        prediction: &PredictionParams,
+        supervision: &SupervisionParams,
+    ) -> Result<(), TrajectoryError> {
+        supervision.validate()?;
+        self.generator.set_params(params)?;
+        self.prediction = prediction.clone();
+        self.supervision = supervision.clone();
+        Ok(())
+    }
+
+    pub fn generator(&self) -> &TrajectoryGenerator {
+        &self.generator
+    }
+
+    pub fn counters(&self) -> &TrajectoryNodeCounters {
+        &self.counters
+    }
+
+    /// The generator's counters.
+    pub fn trajectory_counters(&self) -> &TrajectoryCounters {
+        self.generator.counters()
+    }
+
+    pub fn supervision(&self) -> Supervision {
+        self.state
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.generator.mode()
+    }
+
+    /// Whether any joint state came yet.
+    pub fn started(&self) -> bool {
+        self.last_stamp.is_some()
+    }
+
+    /// The exposure time of the newest observation taken [s].
+    pub fn newest_exposure(&self) -> Option<f64> {
+        self.newest_exposure
+    }
+
+    /// Why the last problem happened, once (then cleared).
+    pub fn take_reason(&mut self) -> Option<String> {
+        self.last_reason.take()
+    }
+
+    /// Steps sampled beyond the horizon: those until the next image, plus two.
+    fn extra_steps(&self) -> usize {
+        let t0 = self.generator.params().filter.cycle_time;
+        ((self.interval.clamp(t0, 0.2) / t0).ceil() as usize) + 2
+    }
+
+    /// An observation of the image exposed at `exposure` [s]: its edge points (base frame), or
+    /// `Err(reason)` when the image showed no usable edge. Taken in at the next cycle; older
+    /// than the newest, it is counted and dropped.
+    pub fn on_observation(&mut self, exposure: f64, points: Result<Vec<EdgePoint>, String>) {
+        let points = match points {
+            Ok(p) => p,
+            Err(reason) => {
+                self.counters.observations_invalid += 1;
+                self.last_reason = Some(format!("edge not seen: {reason}"));
+                return;
+            }
+        };
+        if !exposure.is_finite() || self.newest_exposure.is_some_and(|n| exposure <= n) {
+            self.counters.observations_out_of_order += 1;
+            return;
+        }
+        if let Some(n) = self.newest_exposure {
+            self.interval = exposure - n;
+        }
+        self.newest_exposure = Some(exposure);
+        self.counters.observations += 1;
+        self.pending = Some(points);
+    }
+
+    /// The joint state of the cycle at `stamp` [s] with the measured angles `q`: the cycle's
+    /// plan, or None (an old joint state, or waiting for the robot to come to rest).
+    pub fn on_joint_state(&mut self, stamp: f64, q: &JointVector) -> Option<CycleOutput> {
+        let t0 = self.generator.params().filter.cycle_time;
+        if !stamp.is_finite() || self.last_stamp.is_some_and(|last| stamp <= last) {
+            self.counters.joint_states_out_of_order += 1;
+            return None;
+        }
+        let steps = self
+            .last_stamp
+            .map_or(1, |last| ((stamp - last) / t0).round().max(1.0) as u64);
+        self.last_stamp = Some(stamp);
+        let previous = self.last_measured.replace(*q);
+        if self.state == Supervision::Planning {
+            for _ in 1..steps {
+                self.counters.cycles_without_joint_state += 1;
+                if !self.generator.skip() {
+                    self.diverged(format!(
+                        "{} cycles without a joint state, beyond the last plan's preview",
+                        steps - 1
+                    ));
+                    break;
+                }
+            }
+        }
+        if self.state == Supervision::Planning {
+            if let Some(planned) = self.generator.planned_position() {
+                let at = self.generator.tool_position(q);
+                let off = (at - planned).norm();
+                if off > self.supervision.divergence_threshold {
+                    self.diverged(format!(
+                        "the tool is {:.1} mm from the plan: the robot is not following",
+                        off * 1e3
+                    ));
+                }
+            }
+        }
+        if self.state == Supervision::WaitingForRest {
+            for _ in 1..steps {
+                self.generator.idle();
+            }
+            self.counters.cycles_waiting_for_rest += 1;
+            let moving = previous.is_none_or(|p| {
+                ((q - p) / (steps as f64 * t0)).abs().max() > self.supervision.rest_velocity
+            });
+            self.still = if moving { 0 } else { self.still + 1 };
+            if self.still < self.supervision.rest_cycles {
+                self.generator.idle();
+                return None;
+            }
+            // At rest: planned again from here, this cycle.
+            self.generator.resync_at_rest(q);
+            self.state = Supervision::Planning;
+            self.still = 0;
+        }
+        if let Some(mut points) = self.pending.take() {
+            let extra = self.extra_steps();
+            self.generator
+                .observe_points(&mut points, &self.prediction, extra, &mut self.xs);
+        }
+        let out = self.generator.update();
+        self.counters.cycles += 1;
+        if let Some((i, e)) = &out.ik_error {
+            self.last_reason = Some(format!("IK failed at point {i} of the horizon: {e}"));
+        }
+        Some(out)
+    }
+
+    fn diverged(&mut self, why: String) {
+        self.counters.divergences += 1;
+        self.state = Supervision::WaitingForRest;
+        self.still = 0;
+        self.last_reason = Some(format!("{why}; waiting for it to come to rest"));
+    }
+}
