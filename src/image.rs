@@ -1,5 +1,5 @@
-//! A borrowed image buffer laid out as sensor_msgs/Image carries it (pixels, row stride in
-//! bytes), with checks that its header and data add up.
+//! An image buffer laid out as sensor_msgs/Image carries it (pixels, row stride in bytes),
+//! borrowed or owned, with checks that its header and data add up.
 
 /// Largest image side accepted [px].
 pub const MAX_SIDE: u32 = crate::camera::MAX_IMAGE_SIDE;
@@ -233,5 +233,43 @@ mod tests {
         let padded = vec![0u8; 20 * 10];
         let img = ImageView::mono8(16, 10, &padded);
         assert!(ImageView { step: 20, ..img }.validate().is_ok());
+    }
+}
+
+/// An owned image buffer: what [`ImageView`] borrows.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OwnedImage {
+    pub width: u32,
+    pub height: u32,
+    pub encoding: String,
+    pub is_bigendian: u8,
+    /// Row length [bytes].
+    pub step: u32,
+    pub data: Vec<u8>,
+}
+
+impl OwnedImage {
+    /// A tightly packed mono8 image.
+    pub fn mono8(width: u32, height: u32, data: Vec<u8>) -> Self {
+        OwnedImage {
+            width,
+            height,
+            encoding: "mono8".into(),
+            is_bigendian: 0,
+            step: width,
+            data,
+        }
+    }
+
+    /// The image, borrowed.
+    pub fn view(&self) -> ImageView<'_> {
+        ImageView {
+            width: self.width,
+            height: self.height,
+            encoding: &self.encoding,
+            is_bigendian: self.is_bigendian,
+            step: self.step,
+            data: &self.data,
+        }
     }
 }

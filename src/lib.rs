@@ -8,6 +8,7 @@ pub mod camera;
 pub mod cell;
 pub mod config;
 pub mod edge;
+pub mod faults;
 pub mod feedforward;
 pub mod image;
 pub mod impedance;

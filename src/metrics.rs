@@ -54,8 +54,15 @@ pub struct Metrics {
     /// Peak norm of the desired TCP acceleration, and of its x component.
     pub peak_cartesian_accel_desired_mps2: f64,
     pub peak_cartesian_accel_desired_x_mps2: f64,
-    /// Peak acceleration of the joint position commands, per joint.
+    /// Peak second difference of the joint position commands over T0^2, per joint: of the
+    /// commands the command stage sent, one per tick in order (from the robot's rest before
+    /// the first).
     pub peak_joint_accel_command_radps2: [f64; N_JOINTS],
+    /// The same of the commands as the robot took them, cycle by cycle: a cycle whose answer
+    /// came too late repeats the last command (the robot holds it), a velocity step the stage
+    /// did not send.
+    #[serde(default)]
+    pub peak_joint_accel_taken_radps2: [f64; N_JOINTS],
     /// Cycles in which the desired path was held to the acceleration limit.
     pub accel_limit_hits: u64,
     /// Delay of the desired path behind the edge (positive: behind).
@@ -86,6 +93,11 @@ pub struct MetricsOptions {
     pub settle: f64,
     /// Largest lag searched [s].
     pub max_lag: f64,
+    /// The joint position the robot held at rest before the trace's first cycle. The step of
+    /// the first command away from it counts in the peak command acceleration, as the robot
+    /// feels it: without it, a run whose first cycle already carries a command would hide the
+    /// start of its approach, and one that held a cycle first would not.
+    pub rest_command: Option<JointVector>,
 }
 
 impl Default for MetricsOptions {
@@ -94,6 +106,7 @@ impl Default for MetricsOptions {
             cycle_time: 0.012,
             settle: 0.3,
             max_lag: 0.5,
+            rest_command: None,
         }
     }
 }
@@ -106,7 +119,31 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-/// Computes the metrics of a run. `method`, `d`, `m` and `layout` only label the result.
+/// The peak second difference over T0^2 per joint of a sequence of joint commands, from `rest`
+/// (held for two cycles before the first) when given.
+pub fn peak_second_difference(
+    commands: &[JointVector],
+    rest: Option<JointVector>,
+    t0: f64,
+) -> [f64; N_JOINTS] {
+    let all: Vec<JointVector> = rest
+        .into_iter()
+        .flat_map(|q| [q, q])
+        .chain(commands.iter().copied())
+        .collect();
+    let mut peak = [0.0_f64; N_JOINTS];
+    for w in all.windows(3) {
+        for (j, p) in peak.iter_mut().enumerate() {
+            let a = (w[2][j] - 2.0 * w[1][j] + w[0][j]) / (t0 * t0);
+            *p = p.max(a.abs());
+        }
+    }
+    peak
+}
+
+/// Computes the metrics of a run (the command peaks of the commands as the robot took them:
+/// a caller that has the sequence the stage sent sets `peak_joint_accel_command_radps2` from
+/// it with [`peak_second_difference`]). `method`, `d`, `m` and `layout` only label the result.
 pub fn compute(
     trace: &[CycleSample],
     options: &MetricsOptions,
@@ -146,13 +183,8 @@ pub fn compute(
         peak = peak.max(norm(a));
         peak_x = peak_x.max(a[0].abs());
     }
-    let mut peak_joint = [0.0_f64; N_JOINTS];
-    for w in trace.windows(3) {
-        for (j, p) in peak_joint.iter_mut().enumerate() {
-            let a = (w[2].command[j] - 2.0 * w[1].command[j] + w[0].command[j]) / (t0 * t0);
-            *p = p.max(a.abs());
-        }
-    }
+    let taken: Vec<JointVector> = trace.iter().map(|s| s.command).collect();
+    let peak_joint = peak_second_difference(&taken, options.rest_command, t0);
     Metrics {
         method: labels.0.into(),
         d: labels.1,
@@ -167,6 +199,7 @@ pub fn compute(
         peak_cartesian_accel_desired_mps2: peak,
         peak_cartesian_accel_desired_x_mps2: peak_x,
         peak_joint_accel_command_radps2: peak_joint,
+        peak_joint_accel_taken_radps2: peak_joint,
         accel_limit_hits: trace.iter().filter(|s| s.limited).count() as u64,
         lag_s: lag(&evaluated, options),
         evaluated_cycles: dd.len(),
@@ -267,5 +300,23 @@ mod tests {
         assert!(m.lag_s.abs() < 1e-9);
         assert!(m.mean_edge_distance_desired_m < 1e-12);
         assert!((m.mean_edge_distance_actual_m - 0.0005).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_first_step_away_from_rest_counts() {
+        // The commands ramp at 1 mrad per cycle from the first cycle on: from rest at 0, the
+        // robot sees a velocity step of 1 mrad / T0, a second difference of 1e-3 / T0^2.
+        let options = MetricsOptions {
+            rest_command: Some(JointVector::repeat(-0.001)),
+            ..Default::default()
+        };
+        let m = compute(&trace(0), &options, ("explicit", 0.0, 0.0, "x"));
+        let expected = 0.001 / (0.012 * 0.012);
+        for a in m.peak_joint_accel_command_radps2 {
+            assert!(
+                (a - expected).abs() < 1e-6 * expected,
+                "{a} against {expected}"
+            );
+        }
     }
 }

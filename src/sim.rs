@@ -1,12 +1,21 @@
 //! The whole cell in one deterministic process, in simulated time: the reference motion, the
 //! simulated camera at its field rate (rendered from the true camera pose at each exposure,
-//! stamped with the exposure time, delivered after its latency), edge extraction with the
-//! camera pose from the measured joint states at the exposure, the sensed path, the impedance
-//! filter every cycle, IK, the learned feedforward and the simulated robot. The very cores the
-//! nodes run, composed without DDS; a [`SimObserver`] sees every message the nodes would
-//! publish (the `simulate` command records them into a bag).
+//! stamped with the exposure time, delivered after its latency), and the state machines of the
+//! nodes (`crate::nodes`: edge extraction with the camera pose from the measured joint states,
+//! the trajectory node, the command stage) with the simulated robot, the very code the node
+//! binaries run. The messages between them are events in time order (a priority queue on an
+//! integer nanosecond clock), delivered at once, or through the faults of
+//! [`SimulationSetup::faults`]: a node that stalls queues what arrives up to its topic's DDS
+//! history depth and handles it when it continues; a lost message never arrives; a late one
+//! arrives later; the robot stalling pauses its world. A [`SimObserver`] sees every message the
+//! nodes publish (the `simulate` command records them into a bag).
+
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
 
 use nalgebra::{Isometry3, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use crate::camera::{camera_pose_at, CameraError, CameraModel};
 use crate::cell::{CellConfig, CellError};
@@ -14,14 +23,16 @@ use crate::config::{
     EdgeExtractorConfig, ImpedanceTrajectoryConfig, JointFeedforwardConfig, SimCameraConfig,
     SimJointStateConfig,
 };
-use crate::edge::{EdgeError, EdgeExtractor, EdgePoint};
+use crate::edge::{EdgeError, EdgePoint};
+use crate::faults::{FaultPlan, Topic};
 use crate::feedforward::FeedforwardError;
-use crate::image::ImageView;
+use crate::image::OwnedImage;
 use crate::joint_history::{JointHistoryError, JointStateHistory};
-use crate::kinematics::{JointVector, N_JOINTS};
+use crate::kinematics::{FrameId, JointVector, N_JOINTS};
 use crate::layout::Layout;
 use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
-use crate::nodes::impedance_trajectory::TrajectoryNode;
+use crate::nodes::edge_extractor::{ExtractorError, ExtractorNode, Observation};
+use crate::nodes::impedance_trajectory::{TrajectoryNode, TrajectoryNodeCounters};
 use crate::nodes::joint_feedforward::{CommandCounters, CommandError, CommandStage};
 use crate::render::{RenderError, Renderer};
 use crate::robot::{RobotError, SimulatedRobot};
@@ -50,6 +61,8 @@ pub enum SimError {
     Robot(#[from] RobotError),
     #[error(transparent)]
     History(#[from] JointHistoryError),
+    #[error(transparent)]
+    Extractor(#[from] ExtractorError),
     #[error("{0}")]
     Setup(String),
 }
@@ -67,6 +80,8 @@ pub struct SimulationSetup {
     pub passes: usize,
     /// Time edge extraction and messaging take after an image is available [s].
     pub processing_latency: f64,
+    /// Faults to inject (none by default).
+    pub faults: FaultPlan,
 }
 
 impl SimulationSetup {
@@ -94,6 +109,7 @@ impl SimulationSetup {
             layout,
             passes,
             processing_latency,
+            faults: FaultPlan::default(),
         })
     }
 }
@@ -147,8 +163,20 @@ pub struct SimulationResult {
     pub first_failure: Option<String>,
     /// Joint limits the simulated robot had to enforce (integration steps, per joint).
     pub robot_accel_saturation: [u64; N_JOINTS],
+    /// What `impedance_trajectory`'s state machine did.
+    pub node: TrajectoryNodeCounters,
     /// What the command stage did.
     pub command: CommandCounters,
+    /// Cycles the robot went without a new command (it held the last one).
+    pub missed_answers: u64,
+    /// Ticks the command stage did not answer because the robot had left them behind.
+    pub answers_too_late: u64,
+    /// Camera fields skipped because the camera fell behind.
+    pub fields_skipped: u64,
+    /// How long the robot's world paused (its own stalls) [s].
+    pub world_paused_s: f64,
+    /// The command stage's guard on the command's second difference, per joint [rad/s^2].
+    pub guard_bound_radps2: JointVector,
 }
 
 /// A short name for a layout: its file name without the extension.
@@ -159,25 +187,502 @@ pub fn layout_label(layout: &Layout) -> String {
         .unwrap_or_else(|| layout.name().to_string())
 }
 
-/// An image waiting to be used.
-struct Pending {
-    exposure: f64,
-    ready: f64,
-    points: Vec<EdgePoint>,
+/// A time on the simulation's clock [ns] (integers: equal times are equal).
+type Ns = i64;
+
+fn ns(seconds: f64) -> Ns {
+    (seconds * 1e9).round() as Ns
 }
 
-/// Runs the closed loop for `setup.passes` passes of the reference motion.
+fn secs(t: Ns) -> f64 {
+    t as f64 * 1e-9
+}
+
+/// The parts of the cell a message goes to (and that can stall).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    Camera,
+    Extractor,
+    Trajectory,
+    Stage,
+    Robot,
+}
+
+impl Part {
+    fn node(self) -> &'static str {
+        match self {
+            Part::Camera => "sim_camera",
+            Part::Extractor => "edge_extractor",
+            Part::Trajectory => "impedance_trajectory",
+            Part::Stage => "joint_feedforward",
+            Part::Robot => "sim_joint_state",
+        }
+    }
+
+    const STALLABLE: [Part; 4] = [Part::Camera, Part::Extractor, Part::Trajectory, Part::Stage];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A message between the parts.
+#[derive(Debug, Clone)]
+enum Msg {
+    /// A joint state: its stamp, the measured angles and when the robot published it.
+    JointState {
+        stamp: Ns,
+        q: JointVector,
+        published: Ns,
+    },
+    CameraInfo,
+    Image {
+        exposure: Ns,
+        image: OwnedImage,
+    },
+    Edge(Box<Observation>),
+    Trajectory {
+        stamp: Ns,
+        points: Vec<JointVector>,
+    },
+    Command(JointVector),
+    /// The command stage's deadline for the tick with this stamp.
+    Deadline(Ns),
+}
+
+impl Msg {
+    fn topic(&self) -> Option<Topic> {
+        Some(match self {
+            Msg::JointState { .. } => Topic::JointStates,
+            Msg::CameraInfo => Topic::CameraInfo,
+            Msg::Image { .. } => Topic::Image,
+            Msg::Edge(_) => Topic::Edge,
+            Msg::Trajectory { .. } => Topic::Trajectory,
+            Msg::Command(_) => Topic::Commands,
+            Msg::Deadline(_) => return None,
+        })
+    }
+}
+
+#[derive(Debug)]
+enum Event {
+    /// The robot's next cycle.
+    Tick,
+    Deliver(Part, Msg),
+    /// A stall of the part ends: it handles what queued up.
+    StallEnd(Part),
+}
+
+/// An event due at `at`; `seq` orders the events due at one time as they were scheduled.
+#[derive(Debug)]
+struct Entry {
+    at: Ns,
+    seq: u64,
+    event: Event,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, other: &Self) -> bool {
+        (self.at, self.seq) == (other.at, other.seq)
+    }
+}
+
+impl Eq for Entry {}
+
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Entry {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        (self.at, self.seq).cmp(&(other.at, other.seq))
+    }
+}
+
+/// The event queue: earliest first, in order of scheduling at equal times.
+#[derive(Default)]
+struct Queue {
+    heap: BinaryHeap<Reverse<Entry>>,
+    seq: u64,
+}
+
+impl Queue {
+    fn push(&mut self, at: Ns, event: Event) {
+        self.seq += 1;
+        self.heap.push(Reverse(Entry {
+            at,
+            seq: self.seq,
+            event,
+        }));
+    }
+
+    fn pop(&mut self) -> Option<(Ns, Event)> {
+        self.heap.pop().map(|Reverse(e)| (e.at, e.event))
+    }
+}
+
+/// The plan of one cycle, as the metrics need it.
+#[derive(Debug, Clone, Copy)]
+struct PlanSample {
+    desired: Option<Vector3<f64>>,
+    reference: Vector3<f64>,
+    moving: bool,
+    limited: bool,
+}
+
+/// Everything the run tracks.
+struct Cell<'a> {
+    setup: &'a SimulationSetup,
+    cell: CellConfig,
+    t0: Ns,
+    period: Ns,
+    latency: Ns,
+    processing: Ns,
+    camera: CameraModel,
+    camera_frame: FrameId,
+    renderer: Renderer,
+    extractor: ExtractorNode,
+    trajectory: TrajectoryNode,
+    stage: CommandStage,
+    robot: SimulatedRobot,
+    truth: JointStateHistory,
+    queue: Queue,
+    rng: ChaCha8Rng,
+    /// Stall windows [start, end) per part, on the simulation's clock.
+    stalls: [Vec<(Ns, Ns)>; 5],
+    /// What queued up during a stall, per part.
+    backlog: [Vec<Msg>; 5],
+    /// The robot's world pauses not yet taken: (from, duration).
+    pauses: Vec<(Ns, Ns)>,
+    // The robot.
+    k: u64,
+    paused: Ns,
+    latest_command: Option<JointVector>,
+    new_command: bool,
+    held: JointVector,
+    missed_answers: u64,
+    // The camera.
+    next_field: u64,
+    camera_newest: Option<Ns>,
+    fields_skipped: u64,
+    image: Vec<u8>,
+    // The command stage's tick waiting for its answer: (stamp, measured, published).
+    pending: Option<(Ns, JointVector, Ns)>,
+    answers_too_late: u64,
+    /// The commands the stage sent, in order.
+    sent: Vec<JointVector>,
+    times: Vec<f64>,
+    // Per cycle: truth, command taken; per planned tick: the plan.
+    actual: Vec<(Ns, Vector3<f64>, JointVector)>,
+    plans: BTreeMap<Ns, PlanSample>,
+    images: u64,
+    failed: u64,
+    first_failure: Option<String>,
+}
+
+impl<'a> Cell<'a> {
+    fn stalled(&self, part: Part, now: Ns) -> bool {
+        self.stalls[part.index()]
+            .iter()
+            .any(|&(a, b)| now >= a && now < b)
+    }
+
+    /// Sends `msg` from now to `to`, through the faults of its topic.
+    fn send(&mut self, now: Ns, to: Part, msg: Msg) {
+        let mut at = now;
+        if let Some(topic) = msg.topic() {
+            let faults = &self.setup.faults;
+            let loss = faults.loss_of(topic);
+            if loss > 0.0 && self.rng.random::<f64>() < loss {
+                return;
+            }
+            for late in faults.late.iter().filter(|l| l.topic == topic) {
+                if late.probability >= 1.0 || self.rng.random::<f64>() < late.probability {
+                    at += ns(late.delay);
+                }
+            }
+        }
+        self.queue.push(at, Event::Deliver(to, msg));
+    }
+
+    /// A message arrives at `to`: handled now, or queued while `to` stalls (each topic keeping
+    /// its DDS history depth).
+    fn deliver(
+        &mut self,
+        now: Ns,
+        to: Part,
+        msg: Msg,
+        observer: &mut dyn SimObserver,
+    ) -> Result<(), SimError> {
+        if to != Part::Robot && self.stalled(to, now) {
+            let backlog = &mut self.backlog[to.index()];
+            if let Some(topic) = msg.topic() {
+                let same = backlog.iter().filter(|m| m.topic() == Some(topic)).count();
+                if same >= topic.depth() {
+                    let oldest = backlog
+                        .iter()
+                        .position(|m| m.topic() == Some(topic))
+                        .expect("counted");
+                    backlog.remove(oldest);
+                }
+            }
+            backlog.push(msg);
+            return Ok(());
+        }
+        self.handle(now, to, msg, observer)
+    }
+
+    fn handle(
+        &mut self,
+        now: Ns,
+        to: Part,
+        msg: Msg,
+        observer: &mut dyn SimObserver,
+    ) -> Result<(), SimError> {
+        match (to, msg) {
+            (Part::Camera, Msg::JointState { stamp, .. }) => {
+                self.camera_sees(now, stamp, observer)?
+            }
+            (Part::Extractor, Msg::JointState { stamp, q, .. }) => {
+                self.extractor.on_joint_state(Ok((secs(stamp), q)));
+                self.extract(now, observer);
+            }
+            (Part::Extractor, Msg::CameraInfo) => {
+                self.extractor
+                    .on_camera_info(Ok(self.setup.camera.camera.clone()))
+            }
+            (Part::Extractor, Msg::Image { exposure, image }) => {
+                self.extractor.on_image(
+                    secs(exposure),
+                    &self.cell.params.camera_frame,
+                    image,
+                    secs(now),
+                );
+                self.extract(now, observer);
+            }
+            (Part::Trajectory, Msg::Edge(obs)) => {
+                let points = match &obs.error {
+                    None => Ok(obs.points.clone()),
+                    Some(e) => Err(e.clone()),
+                };
+                self.trajectory.on_observation(obs.exposure, points);
+            }
+            (Part::Trajectory, Msg::JointState { stamp, q, .. }) => {
+                if let Some(out) = self.trajectory.on_joint_state(secs(stamp), &q) {
+                    observer.trajectory(secs(now), &out.joints, &out.sensed, &out.positions);
+                    self.plans.insert(
+                        stamp,
+                        PlanSample {
+                            desired: out.positions.first().copied(),
+                            reference: out.reference,
+                            moving: out.tau >= 0.0 && out.mode != Mode::Stopped,
+                            limited: out.limited.iter().any(|l| *l),
+                        },
+                    );
+                    if !out.joints.is_empty() {
+                        self.send(
+                            now,
+                            Part::Stage,
+                            Msg::Trajectory {
+                                stamp,
+                                points: out.joints,
+                            },
+                        );
+                    }
+                }
+            }
+            (
+                Part::Stage,
+                Msg::JointState {
+                    stamp,
+                    q,
+                    published,
+                },
+            ) => {
+                self.pending = Some((stamp, q, published));
+                if self.stage.has_fresh(secs(stamp)) {
+                    self.answer(now, observer);
+                } else {
+                    let deadline = published + ns(self.stage.params().command_deadline);
+                    self.queue.push(
+                        deadline.max(now),
+                        Event::Deliver(Part::Stage, Msg::Deadline(stamp)),
+                    );
+                }
+            }
+            (Part::Stage, Msg::Trajectory { stamp, points }) => {
+                let n = points.len();
+                self.times.resize(n, 0.0);
+                for (i, t) in self.times.iter_mut().enumerate() {
+                    *t = i as f64 * secs(self.t0);
+                }
+                self.stage
+                    .on_trajectory(secs(stamp), &self.times, &points)?;
+                if self
+                    .pending
+                    .is_some_and(|(s, _, _)| self.stage.has_fresh(secs(s)))
+                {
+                    self.answer(now, observer);
+                }
+            }
+            (Part::Stage, Msg::Deadline(stamp)) => {
+                if self.pending.is_some_and(|(s, _, _)| s == stamp) {
+                    self.answer(now, observer);
+                }
+            }
+            (Part::Robot, Msg::Command(q)) => {
+                self.latest_command = Some(q);
+                self.new_command = true;
+            }
+            (part, msg) => unreachable!("{part:?} does not take {msg:?}"),
+        }
+        Ok(())
+    }
+
+    /// The command stage answers its pending tick, unless the robot has moved past it.
+    fn answer(&mut self, now: Ns, observer: &mut dyn SimObserver) {
+        let Some((stamp, q, published)) = self.pending.take() else {
+            return;
+        };
+        if now >= published + self.t0 {
+            self.answers_too_late += 1;
+            return;
+        }
+        if let Some(a) = self.stage.answer(secs(stamp), &q) {
+            self.sent.push(a.command);
+            observer.command(secs(now), &a.command);
+            self.send(now, Part::Robot, Msg::Command(a.command));
+        }
+    }
+
+    /// The camera takes a joint state: it exposes every field up to its stamp (skipping the
+    /// ones it fell behind on, as `sim_camera` does), rendered from the true pose.
+    fn camera_sees(
+        &mut self,
+        now: Ns,
+        stamp: Ns,
+        observer: &mut dyn SimObserver,
+    ) -> Result<(), SimError> {
+        self.camera_newest = Some(self.camera_newest.map_or(stamp, |n| n.max(stamp)));
+        let newest = self.camera_newest.expect("set");
+        loop {
+            let exposure = self.next_field as Ns * self.period;
+            if exposure > newest {
+                return Ok(());
+            }
+            let behind = (newest - exposure) / self.period - 1;
+            if behind >= 1 {
+                self.fields_skipped += behind as u64;
+                self.next_field += behind as u64;
+                continue;
+            }
+            let pose = camera_pose_at(
+                &self.cell.model,
+                self.camera_frame,
+                &self.truth,
+                secs(exposure),
+            )?;
+            self.renderer
+                .render(&self.setup.layout, &pose, self.next_field, &mut self.image)?;
+            // Published after the readout, on the clock of this delivery (the world may have
+            // paused since the exposure).
+            let exposed_at = now - (stamp - exposure);
+            let published = now.max(exposed_at + self.latency);
+            let (w, h) = (self.camera.width(), self.camera.height());
+            observer.image(secs(exposure), secs(published), w, h, &self.image);
+            self.images += 1;
+            self.send(published, Part::Extractor, Msg::CameraInfo);
+            self.send(
+                published,
+                Part::Extractor,
+                Msg::Image {
+                    exposure,
+                    image: OwnedImage::mono8(w, h, self.image.clone()),
+                },
+            );
+            self.next_field += 1;
+        }
+    }
+
+    /// The extractor answers every image whose pose it has; each observation leaves after the
+    /// extraction time.
+    fn extract(&mut self, now: Ns, observer: &mut dyn SimObserver) {
+        for obs in self.extractor.poll(secs(now)) {
+            let ready = now + self.processing;
+            let pose = obs.camera_pose.unwrap_or_else(Isometry3::identity);
+            observer.edge(
+                obs.exposure,
+                secs(ready),
+                &pose,
+                &obs.points,
+                obs.error.as_deref(),
+            );
+            if let Some(e) = &obs.error {
+                self.failed += 1;
+                self.first_failure.get_or_insert_with(|| e.clone());
+            }
+            self.send(ready, Part::Trajectory, Msg::Edge(Box::new(obs)));
+        }
+    }
+
+    /// The robot's cycle: it takes the newest command that came (or holds the last one), moves
+    /// one cycle, and publishes its joint state.
+    fn tick(&mut self, now: Ns, observer: &mut dyn SimObserver) -> Result<(), SimError> {
+        let stamp = self.k as Ns * self.t0;
+        let state = if self.k == 0 {
+            self.robot.measure()
+        } else {
+            if self.new_command {
+                self.held = self.latest_command.expect("a command came");
+            } else if self.latest_command.is_some() {
+                self.missed_answers += 1;
+            }
+            self.new_command = false;
+            // The command of the cycle that ends now.
+            if let Some(last) = self.actual.last_mut() {
+                last.2 = self.held;
+            }
+            self.robot.step(&self.held)
+        };
+        let q_true = self.robot.true_position();
+        self.truth.push(secs(stamp), q_true.into())?;
+        self.actual.push((
+            stamp,
+            self.cell.ik.fk(&q_true).translation.vector,
+            self.held,
+        ));
+        observer.joint_state(secs(stamp), &state.position, &state.velocity);
+        let js = Msg::JointState {
+            stamp,
+            q: state.position,
+            published: now,
+        };
+        for to in [Part::Camera, Part::Extractor, Part::Trajectory, Part::Stage] {
+            self.send(now, to, js.clone());
+        }
+        Ok(())
+    }
+}
+
+/// Runs the closed loop for `setup.passes` passes of the reference motion, with
+/// `setup.faults`.
 pub fn run(
     setup: &SimulationSetup,
     share: &std::path::Path,
     observer: &mut dyn SimObserver,
 ) -> Result<SimulationResult, SimError> {
     let cell = CellConfig::from_params(&setup.trajectory.cell, share)?;
+    let rest = cell.start;
     let t0 = setup.trajectory.trajectory.filter.cycle_time;
-    if (setup.robot.robot.cycle_time - t0).abs() > 1e-12 {
+    if (setup.robot.robot.cycle_time - t0).abs() > 1e-12
+        || (setup.feedforward.command.cycle_time - t0).abs() > 1e-12
+    {
         return Err(SimError::Setup(format!(
-            "sim_joint_state cycle_time {} s differs from impedance_trajectory cycle_time {} s",
-            setup.robot.robot.cycle_time, t0
+            "the cycle_time of sim_joint_state ({} s), impedance_trajectory ({t0} s) and \
+             joint_feedforward ({} s) must agree",
+            setup.robot.robot.cycle_time, setup.feedforward.command.cycle_time
         )));
     }
     if !(setup.camera.period.is_finite() && setup.camera.period >= t0) {
@@ -189,138 +694,155 @@ pub fn run(
     let names = cell.model.joint_names();
     let camera_frame = cell.model.frame(&cell.params.camera_frame)?;
     let camera = CameraModel::new(setup.camera.camera.clone())?;
-    let mut renderer = Renderer::new(camera.clone(), setup.camera.render.clone())?;
-    let mut extractor = EdgeExtractor::new(setup.extractor.edge.clone())?;
-    let mut node = TrajectoryNode::new(
+    let renderer = Renderer::new(camera.clone(), setup.camera.render.clone())?;
+    let extractor = ExtractorNode::new(&setup.extractor, &cell)?;
+    let trajectory = TrajectoryNode::new(
         &setup.trajectory.trajectory,
         &setup.trajectory.prediction,
         &setup.trajectory.supervision,
         &cell,
         setup.camera.period,
     )?;
-    let mut stage = CommandStage::new(
+    let stage = CommandStage::new(
         &setup.feedforward.command,
         &setup.feedforward.gains,
         &names,
         &cell.limits.max_acceleration,
     )?;
-    let mut robot = SimulatedRobot::new(&setup.robot.robot, cell.limits.clone(), cell.start)?;
-
-    let history_len = ((setup.extractor.joint_history / t0).ceil() as usize).max(4);
-    let mut measured = JointStateHistory::new(history_len, t0)?;
-    let mut truth = JointStateHistory::new(history_len, 0.0)?;
+    let robot = SimulatedRobot::new(&setup.robot.robot, cell.limits.clone(), cell.start)?;
+    let history_len = ((setup.extractor.joint_history / t0).ceil() as usize).max(16);
+    let truth = JointStateHistory::new(history_len, 0.0)?;
     let (w, h) = (camera.width(), camera.height());
-    let mut image = vec![0u8; (w * h) as usize];
-    let mut pending: Vec<Pending> = Vec::new();
-    let mut times = Vec::new();
-    let mut last_out: Option<crate::trajectory::CycleOutput> = None;
 
-    let start_delay = setup.trajectory.trajectory.start_delay;
-    let duration = start_delay + setup.passes as f64 * cell.reference.pass_duration();
+    let duration = setup.trajectory.trajectory.start_delay
+        + setup.passes as f64 * cell.reference.pass_duration();
     let cycles = (duration / t0).ceil() as u64 + 1;
-    let mut trace = Vec::with_capacity(cycles as usize);
-    let mut next_exposure = 0u64;
-    let (mut images, mut failed, mut first_failure) = (0u64, 0u64, None);
-    let mut state = robot.measure();
-    let mut last_command = cell.start;
-
-    for k in 0..cycles {
-        let t = k as f64 * t0;
-        let q_true = robot.true_position();
-        measured.push(t, state.position.into())?;
-        truth.push(t, q_true.into())?;
-        observer.joint_state(t, &state.position, &state.velocity);
-
-        // Camera fields exposed since the last cycle: rendered from the true pose, extracted
-        // with the pose from the measured joint states, available after the latencies.
-        loop {
-            let exposure = next_exposure as f64 * setup.camera.period;
-            if exposure > t + 1e-12 {
-                break;
-            }
-            let true_pose = camera_pose_at(&cell.model, camera_frame, &truth, exposure)?;
-            renderer.render(&setup.layout, &true_pose, next_exposure, &mut image)?;
-            let published = exposure + setup.camera.latency;
-            observer.image(exposure, published, w, h, &image);
-            images += 1;
-            let pose = camera_pose_at(&cell.model, camera_frame, &measured, exposure)?;
-            let view = ImageView::mono8(w, h, &image);
-            let ready = published.max(t) + setup.processing_latency;
-            match extractor.extract(&view, &camera, &pose, setup.extractor.plane_z) {
-                Ok(points) => {
-                    observer.edge(exposure, ready, &pose, points, None);
-                    pending.push(Pending {
-                        exposure,
-                        ready,
-                        points: points.to_vec(),
-                    });
-                }
-                Err(e) => {
-                    failed += 1;
-                    let reason = e.to_string();
-                    observer.edge(exposure, ready, &pose, &[], Some(&reason));
-                    first_failure.get_or_insert(reason);
-                }
-            }
-            next_exposure += 1;
+    let mut stalls: [Vec<(Ns, Ns)>; 5] = Default::default();
+    let mut pauses = Vec::new();
+    for s in &setup.faults.stalls {
+        let (a, d) = (ns(s.at), ns(s.duration));
+        match Part::STALLABLE.iter().find(|p| p.node() == s.node) {
+            Some(p) => stalls[p.index()].push((a, a + d)),
+            None => pauses.push((a, d)),
         }
-        // The newest observation that is ready by now.
-        if let Some(i) = pending.iter().rposition(|p| p.ready <= t + 1e-12) {
-            let obs = pending.swap_remove(i);
-            pending.retain(|p| p.ready > t + 1e-12);
-            node.on_observation(obs.exposure, Ok(obs.points));
+    }
+    let mut sim = Cell {
+        setup,
+        t0: ns(t0),
+        period: ns(setup.camera.period),
+        latency: ns(setup.camera.latency),
+        processing: ns(setup.processing_latency),
+        camera,
+        camera_frame,
+        renderer,
+        extractor,
+        trajectory,
+        stage,
+        robot,
+        truth,
+        queue: Queue::default(),
+        rng: ChaCha8Rng::seed_from_u64(setup.faults.seed),
+        stalls,
+        backlog: Default::default(),
+        pauses,
+        k: 0,
+        paused: 0,
+        latest_command: None,
+        new_command: false,
+        held: cell.start,
+        missed_answers: 0,
+        next_field: 0,
+        camera_newest: None,
+        fields_skipped: 0,
+        image: vec![0u8; (w * h) as usize],
+        pending: None,
+        answers_too_late: 0,
+        sent: Vec::with_capacity(cycles as usize),
+        times: Vec::new(),
+        actual: Vec::with_capacity(cycles as usize),
+        plans: BTreeMap::new(),
+        images: 0,
+        failed: 0,
+        first_failure: None,
+        cell,
+    };
+    for part in Part::STALLABLE {
+        for &(_, end) in &sim.stalls[part.index()].clone() {
+            sim.queue.push(end, Event::StallEnd(part));
         }
-
-        let fresh = node.on_joint_state(t, &state.position);
-        if let Some(out) = &fresh {
-            if !out.joints.is_empty() {
-                times.resize(out.joints.len(), 0.0);
-                for (i, time) in times.iter_mut().enumerate() {
-                    *time = i as f64 * t0;
+    }
+    sim.queue.push(0, Event::Tick);
+    // After the last tick, what it set off within its cycle still happens.
+    let mut end = Ns::MAX;
+    while let Some((now, event)) = sim.queue.pop() {
+        if now >= end {
+            break;
+        }
+        match event {
+            Event::Tick => {
+                sim.tick(now, observer)?;
+                sim.k += 1;
+                if sim.k >= cycles {
+                    end = now + sim.t0;
+                    continue;
                 }
-                stage.on_trajectory(t, &times, &out.joints)?;
+                let mut next = now + sim.t0;
+                // The robot stalled: its world pauses (no cycle is run at once after it).
+                while let Some(i) = sim.pauses.iter().position(|&(a, _)| a <= next) {
+                    let (_, d) = sim.pauses.swap_remove(i);
+                    next += d;
+                    sim.paused += d;
+                }
+                sim.queue.push(next, Event::Tick);
+                if sim.k.is_multiple_of(64) {
+                    observer.progress(sim.k as f64 / cycles as f64);
+                }
             }
-            observer.trajectory(t, &out.joints, &out.sensed, &out.positions);
-            last_out = Some(out.clone());
+            Event::Deliver(to, msg) => sim.deliver(now, to, msg, observer)?,
+            Event::StallEnd(part) => {
+                for msg in std::mem::take(&mut sim.backlog[part.index()]) {
+                    sim.handle(now, part, msg, observer)?;
+                }
+            }
         }
-        let command = stage
-            .answer(t, &state.position)
-            .map_or(last_command, |a| a.command);
-        last_command = command;
-        observer.command(t, &command);
-        let Some(out) = &last_out else {
-            state = robot.step(&command);
+    }
+    observer.progress(1.0);
+    // The last cycle's command came after its tick.
+    if let (true, Some(q), Some(last)) =
+        (sim.new_command, sim.latest_command, sim.actual.last_mut())
+    {
+        last.2 = q;
+    }
+
+    // Per cycle: the plan of that tick (or the newest before it: what the command stage
+    // bridged from), the true tool position and the command the robot took.
+    let edge = setup.layout.edge();
+    let mut trace = Vec::with_capacity(sim.actual.len());
+    for &(stamp, actual, command) in &sim.actual {
+        let Some((_, plan)) = sim.plans.range(..=stamp).next_back() else {
             continue;
         };
-
-        let actual = cell.ik.fk(&q_true).translation.vector;
-        let desired = out.positions.first().copied().unwrap_or(actual);
-        let edge = setup.layout.edge();
+        let desired = plan.desired.unwrap_or(actual);
         trace.push(CycleSample {
-            t,
-            moving: out.tau >= 0.0 && out.mode != Mode::Stopped,
-            reference: out.reference.into(),
+            t: secs(stamp),
+            moving: plan.moving,
+            reference: plan.reference.into(),
             desired: desired.into(),
             actual: actual.into(),
             edge_at_desired: edge.x_at(desired.y),
             edge_at_actual: edge.x_at(actual.y),
-            edge_at_reference: edge.x_at(out.reference.y),
+            edge_at_reference: edge.x_at(plan.reference.y),
             command,
-            limited: out.limited.iter().any(|l| *l),
+            limited: plan.limited,
         });
-        state = robot.step(&command);
-        if k % 64 == 0 {
-            observer.progress(k as f64 / cycles as f64);
-        }
     }
-    observer.progress(1.0);
-
     let filter = &setup.trajectory.trajectory.filter;
     let options = MetricsOptions {
         cycle_time: t0,
+        rest_command: Some(rest),
         ..Default::default()
     };
-    let metrics = metrics::compute(
+    let mut metrics = metrics::compute(
         &trace,
         &options,
         (
@@ -330,14 +852,22 @@ pub fn run(
             &layout_label(&setup.layout),
         ),
     );
+    metrics.peak_joint_accel_command_radps2 =
+        metrics::peak_second_difference(&sim.sent, Some(rest), t0);
     Ok(SimulationResult {
         trace,
         metrics,
-        counters: *node.trajectory_counters(),
-        images,
-        failed_images: failed,
-        first_failure,
-        robot_accel_saturation: robot.counters().acceleration,
-        command: *stage.counters(),
+        counters: *sim.trajectory.trajectory_counters(),
+        node: *sim.trajectory.counters(),
+        images: sim.images,
+        failed_images: sim.failed,
+        first_failure: sim.first_failure,
+        robot_accel_saturation: sim.robot.counters().acceleration,
+        command: *sim.stage.counters(),
+        missed_answers: sim.missed_answers,
+        answers_too_late: sim.answers_too_late,
+        fields_skipped: sim.fields_skipped,
+        world_paused_s: secs(sim.paused),
+        guard_bound_radps2: sim.stage.guard_bound_acceleration(),
     })
 }

@@ -218,6 +218,8 @@ pub struct TrajectoryGenerator {
     store: VecDeque<Option<f64>>,
     /// Last step the store has a seen value for.
     last_seen: Option<u64>,
+    /// After a stop: the step from which the reference accelerates again.
+    resume_at: Option<u64>,
     plan: Option<LastPlan>,
     counters: TrajectoryCounters,
     // Buffers reused every cycle.
@@ -246,6 +248,7 @@ impl TrajectoryGenerator {
             store_start: 0,
             store: VecDeque::new(),
             last_seen: None,
+            resume_at: None,
             plan: None,
             counters: TrajectoryCounters::default(),
             sensed_rel: vec![Vector3::zeros(); n_i + 2],
@@ -302,57 +305,79 @@ impl TrajectoryGenerator {
         if self.mode != Mode::Tracking {
             self.mode = Mode::Tracking;
             self.rate = 1.0;
+            self.resume_at = None;
         }
     }
 
-    /// The rate of the reference one cycle on: falling by `rate_drop` while stopping, rising
-    /// while resuming.
-    fn next_rate(&self, rate: f64) -> f64 {
-        match self.mode {
-            Mode::Tracking => 1.0,
-            Mode::Stopped => 0.0,
-            Mode::Stopping => (rate - self.rate_drop()).max(0.0),
-            Mode::Resuming => (rate + self.rate_drop()).min(1.0),
+    /// The mode and rate of the reference on entering step `l` from `(mode, rate)` with the
+    /// reference at `tau`: one schedule for the plan's horizon ([`Self::tau_at`]) and for the
+    /// cycles themselves ([`Self::advance_reference`]), so that a stop or a resumption is in
+    /// the horizon before it happens (the command stage's preview sees it coming, and eq. (1)
+    /// does not jump when it starts). The reference decelerates by `rate_drop` per cycle from
+    /// the first step the camera has not seen, and accelerates again from `resume_at` on.
+    fn schedule(&self, mode: Mode, rate: f64, tau: f64, l: u64) -> (Mode, f64) {
+        let drop = self.rate_drop();
+        let unseen = self.last_seen.is_none_or(|s| l > s);
+        let resume = self.resume_at.is_some_and(|a| l > a);
+        let up = |rate: f64| {
+            let r = (rate + drop).min(1.0);
+            (
+                if r >= 1.0 {
+                    Mode::Tracking
+                } else {
+                    Mode::Resuming
+                },
+                r,
+            )
+        };
+        let down = |rate: f64| {
+            let r = (rate - drop).max(0.0);
+            (
+                if r <= 0.0 {
+                    Mode::Stopped
+                } else {
+                    Mode::Stopping
+                },
+                r,
+            )
+        };
+        match mode {
+            Mode::Tracking if unseen && tau >= 0.0 => down(1.0),
+            Mode::Tracking => (Mode::Tracking, 1.0),
+            Mode::Resuming if unseen => down(rate),
+            Mode::Resuming => up(rate),
+            Mode::Stopping | Mode::Stopped if resume && !unseen => up(rate),
+            Mode::Stopping => down(rate),
+            Mode::Stopped => (Mode::Stopped, 0.0),
         }
     }
 
     /// Reference time of step `k + i` as the generator plans it now.
     fn tau_at(&self, i: i64) -> f64 {
         let t0 = self.params.filter.cycle_time;
-        match self.mode {
-            Mode::Tracking => self.tau + i as f64 * t0,
-            Mode::Stopped => self.tau,
-            Mode::Stopping | Mode::Resuming => {
-                let mut tau = self.tau;
-                let mut rate = self.rate;
-                for _ in 0..i.max(0) {
-                    rate = self.next_rate(rate);
-                    tau += rate * t0;
-                }
-                if i < 0 {
-                    tau -= rate * t0;
-                }
-                tau
-            }
+        if i < 0 {
+            return self.tau + i as f64 * self.rate * t0;
         }
+        let (mut mode, mut rate, mut tau) = (self.mode, self.rate, self.tau);
+        for m in 1..=i as u64 {
+            (mode, rate) = self.schedule(mode, rate, tau, self.k + m);
+            tau += rate * t0;
+        }
+        tau
     }
 
-    /// Advances the reference by one cycle.
+    /// Advances the reference by one cycle (into step k + 1).
     fn advance_reference(&mut self) {
         let t0 = self.params.filter.cycle_time;
-        match self.mode {
-            Mode::Tracking => self.tau += t0,
-            Mode::Stopped => {}
-            Mode::Stopping | Mode::Resuming => {
-                self.rate = self.next_rate(self.rate);
-                self.tau += self.rate * t0;
-                if self.mode == Mode::Stopping && self.rate == 0.0 {
-                    self.mode = Mode::Stopped;
-                } else if self.mode == Mode::Resuming && self.rate == 1.0 {
-                    self.mode = Mode::Tracking;
-                }
-            }
+        let (mode, rate) = self.schedule(self.mode, self.rate, self.tau, self.k + 1);
+        if mode == Mode::Stopping && matches!(self.mode, Mode::Tracking | Mode::Resuming) {
+            self.counters.stops += 1;
         }
+        if matches!(mode, Mode::Tracking | Mode::Resuming) {
+            self.resume_at = None;
+        }
+        (self.mode, self.rate) = (mode, rate);
+        self.tau += rate * t0;
     }
 
     /// The position the last plan committed for the next cycle, if it reaches that far.
@@ -421,6 +446,7 @@ impl TrajectoryGenerator {
         self.mode = Mode::Stopped;
         self.store.clear();
         self.last_seen = None;
+        self.resume_at = None;
         self.plan = None;
         self.counters.resyncs += 1;
     }
@@ -469,23 +495,30 @@ impl TrajectoryGenerator {
         // Points must be finite and ordered by y for the prediction.
         points.retain(|p| p.point.coords.iter().all(|v| v.is_finite()));
         points.sort_by(|a, b| a.point.y.total_cmp(&b.point.y));
-        let before = (self.mode, self.rate);
-        let resume =
-            self.params.resume_on_edge && matches!(self.mode, Mode::Stopping | Mode::Stopped);
+        // A resumption starts n_d cycles from now, so the command stage's preview sees it
+        // coming; the image is sampled along that schedule.
+        let resume = self.params.resume_on_edge
+            && matches!(self.mode, Mode::Stopping | Mode::Stopped)
+            && self.resume_at.is_none();
+        let last_seen = self.last_seen;
         if resume {
-            self.mode = Mode::Resuming;
+            self.resume_at = Some(self.k + self.params.filter.n_d as u64);
+            // The schedule resumes only where the camera saw: count this image as seen ahead
+            // while sampling it.
+            self.last_seen = Some(u64::MAX);
         }
         let (first, positions) = self.sample_steps(extra);
         let ys: Vec<f64> = positions.iter().map(|p| p.y).collect();
         predict_edge_x(points, &ys, prediction, xs);
         if resume {
+            self.last_seen = last_seen;
             let horizon = self.k + self.params.filter.n_i as u64;
             let sees_ahead = xs
                 .iter()
                 .rposition(Option::is_some)
                 .is_some_and(|last| first + last as u64 >= horizon);
             if !sees_ahead {
-                (self.mode, self.rate) = before;
+                self.resume_at = None;
                 return;
             }
             self.counters.resumes += 1;
@@ -551,23 +584,10 @@ impl TrajectoryGenerator {
         let s_r = Vector3::from(self.params.s_r);
         let k = self.k;
 
-        // Stop when the horizon runs past what was seen (or nothing was ever seen).
-        if matches!(self.mode, Mode::Tracking | Mode::Resuming) {
-            let seen_ahead = self.last_seen.is_some_and(|l| l >= k);
-            if !seen_ahead && self.tau >= 0.0 {
-                self.mode = Mode::Stopping;
-                self.counters.stops += 1;
-            }
-        }
-
-        // Sensed edge for steps k - 1 .. k + n_i; while not tracking the edge offset is held.
+        // Sensed edge for steps k - 1 .. k + n_i: what the camera saw, the last seen edge held
+        // beyond it (also while stopping and stopped).
         let mut raw: Vec<Option<f64>> = (0..n_i + 2)
-            .map(|j| match self.mode {
-                Mode::Tracking | Mode::Resuming => {
-                    (k + j as u64).checked_sub(1).and_then(|l| self.stored(l))
-                }
-                _ => None,
-            })
+            .map(|j| (k + j as u64).checked_sub(1).and_then(|l| self.stored(l)))
             .collect();
         let seen: Vec<bool> = raw.iter().map(Option::is_some).collect();
         self.counters.unseen_steps += seen.iter().filter(|s| !**s).count() as u64;

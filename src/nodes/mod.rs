@@ -3,5 +3,6 @@
 //! or come in as arguments), so the node binaries only wire them to DDS, and
 //! `edge_servo simulate` drives the very same code.
 
+pub mod edge_extractor;
 pub mod impedance_trajectory;
 pub mod joint_feedforward;

@@ -1,0 +1,228 @@
+//! `edge_extractor` as a plain state machine: camera calibrations, joint states and images in,
+//! one edge observation per image out. Times are arguments [s]: image and joint state stamps
+//! (the cell's time), and `arrived`/`now` on any monotonic clock (the node's wall clock; the
+//! simulation's time), which bounds how long an image waits. It reads no clock.
+//!
+//! An image is extracted once the pose at its exposure is known: the joint state after the
+//! exposure (interpolated, eqs. 2 and 3 of the paper) and a calibration. The joint state or the
+//! first camera_info (published with the image, on their own topics) may still be on their way
+//! (a reliable repair takes a heartbeat, ~100 ms in RustDDS): an image waits up to
+//! [`ExtractorNode::WAIT`] and never more than [`ExtractorNode::MAX_WAITING`] are held. An image
+//! given up on is still answered, with an observation that says why.
+
+use std::collections::VecDeque;
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{camera_pose_at, CameraError, CameraIntrinsics, CameraModel};
+use crate::cell::CellConfig;
+use crate::config::EdgeExtractorConfig;
+use crate::edge::{EdgeError, EdgeExtractor, EdgeParams, EdgePoint};
+use crate::image::OwnedImage;
+use crate::joint_history::{JointHistoryError, JointStateHistory};
+use crate::kinematics::{ArmModel, FrameId, JointVector, KinematicsError};
+
+/// Why the extractor could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum ExtractorError {
+    #[error(transparent)]
+    Edge(#[from] EdgeError),
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
+    #[error(transparent)]
+    History(#[from] JointHistoryError),
+}
+
+/// The answer to one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// The image's stamp: its exposure [s].
+    pub exposure: f64,
+    /// The image's frame (the camera's optical frame).
+    pub frame_id: String,
+    /// The camera pose at the exposure, base frame, when it was known.
+    pub camera_pose: Option<Isometry3<f64>>,
+    /// Edge points (pixels and the work plane, base frame); empty when `error` says why not.
+    pub points: Vec<EdgePoint>,
+    pub error: Option<String>,
+    /// How long the image waited for its pose [s] (on the clock of `arrived`).
+    pub waited: f64,
+}
+
+/// What the extractor did so far, for `/diagnostics`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ExtractorCounters {
+    pub images: u64,
+    pub observations_valid: u64,
+    pub observations_invalid: u64,
+    pub camera_info_refused: u64,
+    pub joint_states_dropped: u64,
+}
+
+struct Waiting {
+    exposure: f64,
+    frame_id: String,
+    image: OwnedImage,
+    arrived: f64,
+}
+
+/// The extractor node.
+pub struct ExtractorNode {
+    extractor: EdgeExtractor,
+    plane_z: f64,
+    model: ArmModel,
+    camera_frame: FrameId,
+    camera: Option<(CameraIntrinsics, CameraModel)>,
+    history: JointStateHistory,
+    waiting: VecDeque<Waiting>,
+    counters: ExtractorCounters,
+    last_reason: Option<String>,
+}
+
+impl ExtractorNode {
+    /// Longest wait of an image for its pose [s].
+    pub const WAIT: f64 = 0.25;
+    /// Most images held waiting.
+    pub const MAX_WAITING: usize = 12;
+
+    /// An extractor with `config`'s edge parameters and work plane for the cell's robot.
+    pub fn new(config: &EdgeExtractorConfig, cell: &CellConfig) -> Result<Self, ExtractorError> {
+        let camera_frame = cell.model.frame(&config.cell.camera_frame)?;
+        // Joint states of the fastest cycle (4 ms) over `joint_history`.
+        let history_len = ((config.joint_history / 0.004).ceil() as usize).max(16);
+        Ok(ExtractorNode {
+            extractor: EdgeExtractor::new(config.edge.clone())?,
+            plane_z: config.plane_z,
+            model: cell.model.clone(),
+            camera_frame,
+            camera: None,
+            history: JointStateHistory::new(history_len, 0.0)?,
+            waiting: VecDeque::new(),
+            counters: ExtractorCounters::default(),
+            last_reason: None,
+        })
+    }
+
+    /// New edge parameters and work plane (a live change).
+    pub fn set_params(&mut self, edge: &EdgeParams, plane_z: f64) -> Result<(), EdgeError> {
+        self.extractor = EdgeExtractor::new(edge.clone())?;
+        self.plane_z = plane_z;
+        Ok(())
+    }
+
+    pub fn counters(&self) -> &ExtractorCounters {
+        &self.counters
+    }
+
+    /// Whether a calibration came.
+    pub fn has_camera(&self) -> bool {
+        self.camera.is_some()
+    }
+
+    /// Why the last problem happened, once (then cleared).
+    pub fn take_reason(&mut self) -> Option<String> {
+        self.last_reason.take()
+    }
+
+    /// A calibration (camera_info), or why it could not be read. A new one replaces the old
+    /// when it differs.
+    pub fn on_camera_info(&mut self, intrinsics: Result<CameraIntrinsics, String>) {
+        let result = intrinsics.and_then(|c| {
+            if self.camera.as_ref().is_some_and(|(old, _)| *old == c) {
+                return Ok(None);
+            }
+            CameraModel::new(c.clone())
+                .map(|m| Some((c, m)))
+                .map_err(|e: CameraError| e.to_string())
+        });
+        match result {
+            Ok(Some(camera)) => self.camera = Some(camera),
+            Ok(None) => {}
+            Err(e) => {
+                self.counters.camera_info_refused += 1;
+                self.last_reason = Some(format!("camera_info refused: {e}"));
+            }
+        }
+    }
+
+    /// A joint state (stamp [s], measured angles), or why it was malformed.
+    pub fn on_joint_state(&mut self, joint_state: Result<(f64, JointVector), String>) {
+        match joint_state {
+            Ok((t, q)) => {
+                if self.history.newest().is_none_or(|newest| t > newest) {
+                    let _ = self.history.push(t, q.into());
+                }
+            }
+            Err(e) => {
+                self.counters.joint_states_dropped += 1;
+                self.last_reason = Some(format!("dropped a joint state: {e}"));
+            }
+        }
+    }
+
+    /// An image exposed at `exposure` [s] that `arrived` now [s].
+    pub fn on_image(&mut self, exposure: f64, frame_id: &str, image: OwnedImage, arrived: f64) {
+        self.counters.images += 1;
+        self.waiting.push_back(Waiting {
+            exposure,
+            frame_id: frame_id.to_string(),
+            image,
+            arrived,
+        });
+    }
+
+    /// The observations of every waiting image whose pose is known by `now` [s], or that waited
+    /// too long, in arrival order.
+    pub fn poll(&mut self, now: f64) -> Vec<Observation> {
+        let mut out = Vec::new();
+        while let Some(front) = self.waiting.front() {
+            let pose = camera_pose_at(
+                &self.model,
+                self.camera_frame,
+                &self.history,
+                front.exposure,
+            );
+            let pending = matches!(
+                pose,
+                Err(JointHistoryError::InFuture { .. } | JointHistoryError::Empty)
+            ) || self.camera.is_none();
+            if pending
+                && now - front.arrived < Self::WAIT
+                && self.waiting.len() <= Self::MAX_WAITING
+            {
+                break;
+            }
+            let w = self.waiting.pop_front().expect("front exists");
+            let mut obs = Observation {
+                exposure: w.exposure,
+                frame_id: w.frame_id,
+                camera_pose: None,
+                points: Vec::new(),
+                error: None,
+                waited: now - w.arrived,
+            };
+            let outcome = match (&self.camera, pose) {
+                (None, _) => Err("no camera_info received yet".to_string()),
+                (_, Err(e)) => Err(format!("no camera pose at the exposure: {e}")),
+                (Some((_, model)), Ok(camera_pose)) => {
+                    obs.camera_pose = Some(camera_pose);
+                    self.extractor
+                        .extract(&w.image.view(), model, &camera_pose, self.plane_z)
+                        .map(|points| obs.points = points.to_vec())
+                        .map_err(|e| e.to_string())
+                }
+            };
+            match outcome {
+                Ok(()) => self.counters.observations_valid += 1,
+                Err(reason) => {
+                    self.counters.observations_invalid += 1;
+                    self.last_reason = Some(reason.clone());
+                    obs.error = Some(reason);
+                }
+            }
+            out.push(obs);
+        }
+        out
+    }
+}
