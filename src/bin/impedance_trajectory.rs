@@ -69,6 +69,7 @@ fn run() -> Result<()> {
     let mut last_joint_state: Option<Instant> = None;
     let mut compute = Window::new(1000);
     let mut next_diag = Instant::now();
+    let mut reported = None;
     let mut trace = Trace::from_env("impedance_trajectory");
 
     futures::executor::block_on(async {
@@ -146,9 +147,12 @@ fn run() -> Result<()> {
             if let Some(why) = state.take_reason() {
                 last_reason = why;
             }
-            if Instant::now() < next_diag {
+            // A change of mode is reported at once.
+            let status = (state.mode(), state.supervision());
+            if Instant::now() < next_diag && reported == Some(status) {
                 continue;
             }
+            reported = Some(status);
             next_diag = Instant::now() + Duration::from_secs(1);
             let mode = state.mode();
             let since = observed_at.map(|t| t.elapsed().as_secs_f64());

@@ -5,8 +5,9 @@
 //! newest desired trajectory sampled at the tick's stamp, bridged from its preview when the
 //! trajectory of the tick is late or lost, a controlled stop when the preview runs out, and a
 //! last guard on the command's second difference (`edge_servo::nodes::joint_feedforward`). It
-//! answers as soon as the trajectory of the tick arrives, or `command_deadline` after the joint
-//! state. With `output: joint_trajectory` it publishes the compensated trajectory on
+//! answers as soon as the trajectory of the tick arrives, or `command_deadline` after the
+//! robot's cycle of the tick began (estimated from the ticks' phase, so a joint state published
+//! late still gets its answer before the next cycle). With `output: joint_trajectory` it publishes the compensated trajectory on
 //! `/joint_trajectory_controller/joint_trajectory` instead. Malformed messages are dropped and
 //! counted.
 
@@ -17,7 +18,7 @@ use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::JointFeedforwardConfig;
 use edge_servo::kinematics::JointVector;
-use edge_servo::nodes::joint_feedforward::{CommandStage, Source};
+use edge_servo::nodes::joint_feedforward::{CommandStage, CyclePhase, Source};
 use edge_servo::ros::convert::{command_message, seconds, JointOrder};
 use edge_servo::ros::msg::{
     DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory, KeyValue,
@@ -95,12 +96,14 @@ fn run() -> Result<()> {
         trace: Trace::from_env("joint_feedforward"),
     };
     let mut pending: Option<Pending> = None;
+    let mut phase = CyclePhase::new(16);
     let mut last_joint_state: Option<Instant> = None;
     let mut last_fresh: Option<Instant> = None;
     let (mut bad_states, mut bad_trajectories, mut superseded) = (0u64, 0u64, 0u64);
     let mut last_reason = String::new();
     let mut next_housekeeping = Instant::now();
     let mut next_diag = Instant::now();
+    let mut reported: (Option<Source>, bool) = (None, false);
 
     futures::executor::block_on(async {
         let mut trajectory_stream = Box::pin(trajectories.async_stream());
@@ -125,15 +128,21 @@ fn run() -> Result<()> {
                             // The deadline counts from when the robot published the joint
                             // state (its DDS source timestamp, when the clocks agree within a
                             // cycle), so a joint state that came late is answered at once.
-                            let transit = info
+                            // And from when its cycle began: a robot that woke late for
+                            // this tick still runs its next cycle on time.
+                            let since_cycle = info
                                 .source_timestamp()
-                                .map(|t| (wall_ns() - t.to_nanos()) as f64 * 1e-9)
+                                .map(|t| {
+                                    let source = t.to_nanos();
+                                    let late = phase.lateness(msg.header.stamp.to_nanos(), source);
+                                    (wall_ns() - source + late) as f64 * 1e-9
+                                })
                                 .filter(|d| (0.0..cycle).contains(d))
                                 .unwrap_or(0.0);
                             let p = Pending {
                                 stamp: msg.header.stamp,
                                 measured: q,
-                                arrived: now - Duration::from_secs_f64(transit),
+                                arrived: now - Duration::from_secs_f64(since_cycle),
                             };
                             if stage.has_fresh(seconds(&p.stamp)) {
                                 out.answer(&mut stage, &p);
@@ -180,7 +189,16 @@ fn run() -> Result<()> {
                 last_fresh = Some(now);
             }
             if let Some(why) = stage.take_rejection() {
+                if why != last_reason {
+                    node.warn(&why);
+                }
                 last_reason = why;
+            }
+            // A change of where the commands come from, or of joint states coming, is reported
+            // at once.
+            let stale = last_joint_state.is_some_and(|t| t.elapsed() > timeout);
+            if (stage.last_source(), stale) != reported {
+                (next_housekeeping, next_diag) = (now, now);
             }
             if now < next_housekeeping {
                 continue;
@@ -200,6 +218,7 @@ fn run() -> Result<()> {
                 continue;
             }
             next_diag = now + Duration::from_secs(1);
+            reported = (stage.last_source(), stale);
             let since_fresh = last_fresh.map_or("no trajectory yet".to_string(), |t| {
                 format!(
                     "no fresh trajectory for {:.0} ms",

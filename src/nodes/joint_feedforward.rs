@@ -22,13 +22,16 @@
 //! - **Holding**: more than `max_missed_cycles` ticks in a row went unanswered (the stage
 //!   itself stalled): the robot held its last command meanwhile (a ros2_control
 //!   forward_command_controller keeps the last one), so the stage holds it too instead of
-//!   jumping to where the plan has gone.
+//!   jumping to where the plan has gone. After fewer, the guard brings the command back onto the
+//!   plan from the held one: its bound holds for the commands as the robot took them.
 //!
 //! A trajectory is taken only when its desired angles at the tick are within
 //! `rejoin_tolerance` of what the stage would command otherwise (the current trajectory, the
-//! stop, the held position; at start, the measured joint angles): after a stop or a hold the
-//! trajectory generator must plan from where the arm is (it re-synchronises from the measured
-//! joint states), and a trajectory from elsewhere never makes the arm jump.
+//! stop, the held position; at start, the measured joint angles), and, with the arm at rest,
+//! only when it starts at rest (its first step one the guard lets through from rest): after a
+//! stop or a hold the trajectory generator must plan from where the arm is (it
+//! re-synchronises from the measured joint states), and a trajectory from elsewhere never makes
+//! the arm jump.
 //!
 //! Whatever comes in, a last guard keeps the command's second difference per joint within
 //! `B_j = (|1 - sum_i K_ij| + sum_i |K_ij|) a_max_j T0^2` (a_max_j: the joint's acceleration
@@ -528,7 +531,22 @@ impl CommandStage {
         let own = self.desired(t).unwrap_or(*measured);
         let theirs = candidate.sample(t);
         let gap = (theirs - own).abs().max();
-        if gap <= self.params.rejoin_tolerance {
+        // From rest the first step is a second difference: the guard's bound.
+        let t0 = self.params.cycle_time;
+        let step = (candidate.sample(t + t0) - theirs).abs();
+        let too_fast = (0..N_JOINTS).find(|&j| step[j] > self.bound[j]);
+        let at_rest = match &self.following {
+            Following::Nothing | Following::Hold(_) => true,
+            Following::Plan(p) => t >= p.end() + p.stop_time,
+        };
+        if let (true, true, Some(j)) = (at_rest, gap <= self.params.rejoin_tolerance, too_fast) {
+            self.counters.trajectories_discontinuous += 1;
+            self.last_rejection = Some(format!(
+                "a trajectory moving where the arm is at rest (joint {j} steps {:.4} rad in its \
+                 first cycle, the guard lets {:.4} rad through from rest): not taken",
+                step[j], self.bound[j]
+            ));
+        } else if gap <= self.params.rejoin_tolerance {
             self.following = Following::Plan(candidate);
         } else {
             self.counters.trajectories_discontinuous += 1;
@@ -571,13 +589,10 @@ impl CommandStage {
                     self.following = Following::Hold(c);
                     self.history = Some([c, c]);
                 }
-            } else if self.history.is_some() {
-                // A hiccup: the guard continues from what the stage would have sent.
-                let (Some(a), Some(b)) = (self.raw_command(t - 2.0 * t0), self.raw_command(t - t0))
-                else {
-                    return None;
-                };
-                self.history = Some([a, b]);
+            } else if let Some([_, c]) = self.history {
+                // A hiccup: the robot held the last command for the ticks missed; the guard
+                // brings it back onto the plan from there.
+                self.history = Some([c, c]);
             }
         }
         self.take_trajectory(t, measured);
@@ -698,6 +713,43 @@ fn fhan(x1: f64, x2: f64, r: f64) -> f64 {
         -r * a.signum()
     } else {
         -r * a / d
+    }
+}
+
+/// When the robot's cycle of a tick began, on the wall clock of the joint state's DDS source
+/// timestamp, estimated from the ticks' phase: the command for tick k is due before the robot's
+/// cycle k + 1, and a robot that woke late for tick k published its joint state late, but its
+/// next cycle comes on time. So the answer's deadline counts from the cycle's start, not from
+/// the publish.
+///
+/// The robot's cycles are `stamp + offset` on the wall clock (its own cycle time, or the cell's
+/// when it is the clock), and it publishes at or after that: the offset is the smallest
+/// `source - stamp` over the last `window` ticks. A world that paused shifts the offset up;
+/// until the window has forgotten the older ticks, the estimate is early, which only makes the
+/// stage answer from the preview sooner (the safe side).
+#[derive(Debug, Clone)]
+pub struct CyclePhase {
+    offsets: VecDeque<i64>,
+    window: usize,
+}
+
+impl CyclePhase {
+    pub fn new(window: usize) -> Self {
+        CyclePhase {
+            offsets: VecDeque::with_capacity(window),
+            window: window.max(1),
+        }
+    }
+
+    /// Takes one tick (its stamp and its publish time [ns]); returns how late the robot
+    /// published it after its cycle began [ns], 0 when it is the earliest in the window.
+    pub fn lateness(&mut self, stamp_ns: i64, source_ns: i64) -> i64 {
+        if self.offsets.len() == self.window {
+            self.offsets.pop_front();
+        }
+        let offset = source_ns - stamp_ns;
+        self.offsets.push_back(offset);
+        offset - self.offsets.iter().copied().min().unwrap_or(offset)
     }
 }
 
@@ -847,21 +899,47 @@ mod tests {
     #[test]
     fn one_missed_tick_keeps_to_the_plan_more_hold_the_last_command() {
         let mut s = stage();
+        // A faster motion than `motion`, so that a held cycle needs the guard.
+        let fast = |k: u64| motion(tick(k.saturating_sub(5))) * 10.0;
+        let times: Vec<f64> = (0..16).map(|i| i as f64 * T0).collect();
+        let send_fast = |s: &mut CommandStage, k: u64| {
+            let points: Vec<JointVector> = (0..16).map(|i| fast(k + i)).collect();
+            s.on_trajectory(tick(k), &times, &points).unwrap();
+        };
+        let mut taken = Vec::new();
         for k in 0..10 {
-            send(&mut s, k);
-            s.answer(tick(k), &motion(tick(k))).unwrap();
+            send_fast(&mut s, k);
+            taken.push(s.answer(tick(k), &fast(k)).unwrap().command);
         }
-        // Tick 10 was never answered (its joint state lost): tick 11 keeps to the plan.
-        send(&mut s, 11);
-        let a = s.answer(tick(11), &motion(tick(11))).unwrap();
-        assert_eq!((a.missed, a.source, a.guarded), (1, Source::Fresh, false));
-        assert!((a.command - motion(tick(11))).abs().max() < 1e-12);
+        // Tick 10 was never answered (its joint state lost): the robot held the command of tick
+        // 9; from tick 11 the guard brings it back onto the plan within its bound.
+        taken.push(taken[9]);
+        for k in 11..60 {
+            send_fast(&mut s, k);
+            let a = s.answer(tick(k), &fast(k)).unwrap();
+            assert_eq!((a.missed, a.source), (u64::from(k == 11), Source::Fresh));
+            taken.push(a.command);
+        }
+        let bound = s.guard_bound_acceleration() * T0 * T0;
+        for (i, d) in second_differences(&taken).iter().enumerate().skip(9) {
+            for j in 0..N_JOINTS {
+                assert!(
+                    d[j].abs() <= bound[j] * (1.0 + 1e-12),
+                    "cycle {i}, joint {j}"
+                );
+            }
+        }
+        assert!(s.counters().guard_acted > 0);
+        assert!(
+            (taken[59] - fast(59)).abs().max() < 1e-9,
+            "back on the plan"
+        );
         // Many in a row: the robot held the last command, the stage holds it too (and does not
         // take the trajectory of where the plan has gone meanwhile).
-        let last = a.command;
-        send(&mut s, 40);
-        let b = s.answer(tick(40), &motion(tick(40))).unwrap();
-        assert_eq!((b.missed, b.source), (28, Source::Holding));
+        let last = taken[59];
+        send(&mut s, 90);
+        let b = s.answer(tick(90), &motion(tick(90))).unwrap();
+        assert_eq!((b.missed, b.source), (30, Source::Holding));
         assert_eq!(b.command, last);
         assert_eq!(s.counters().holds, 1);
         assert_eq!(s.counters().trajectories_discontinuous, 1);
@@ -870,8 +948,8 @@ mod tests {
         let from_rest: Vec<JointVector> = (0..16)
             .map(|i| last + JointVector::repeat(1e-5 * (i * i) as f64))
             .collect();
-        s.on_trajectory(tick(41), &times, &from_rest).unwrap();
-        let c = s.answer(tick(41), &last).unwrap();
+        s.on_trajectory(tick(91), &times, &from_rest).unwrap();
+        let c = s.answer(tick(91), &last).unwrap();
         assert_eq!(c.source, Source::Fresh);
     }
 
@@ -1041,5 +1119,21 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_cycle_phase_is_the_earliest_publish_of_the_window() {
+        let mut phase = CyclePhase::new(4);
+        // Cycles at 1000 + stamp; published 0, 3, 1 late.
+        assert_eq!(phase.lateness(0, 1000), 0);
+        assert_eq!(phase.lateness(12, 1015), 3);
+        assert_eq!(phase.lateness(24, 1025), 1);
+        // A pause of 500: the offset rises; early until the older ticks leave the window.
+        assert_eq!(phase.lateness(36, 1536), 500);
+        assert_eq!(phase.lateness(48, 1548), 499);
+        assert_eq!(phase.lateness(60, 1562), 501);
+        assert_eq!(phase.lateness(72, 1573), 1);
+        assert_eq!(phase.lateness(84, 1584), 0);
+        assert_eq!(phase.lateness(96, 1598), 2);
     }
 }
