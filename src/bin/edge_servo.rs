@@ -242,6 +242,15 @@ struct SimulateArgs {
     /// Chunk compression of the bag `simulate` writes: none, zstd or lz4.
     #[arg(long, default_value = "none", value_name = "C")]
     bag_compression: String,
+    /// Faults to inject, a comma-separated list (times after the cell's first joint state):
+    /// `stall:NODE@T+D` (NODE handles nothing from T to T + D, what arrives queues up to its DDS
+    /// history depth; sim_joint_state stalled pauses the world), `loss:TOPIC=P%` (each message
+    /// lost with probability P), `late:TOPIC=D[/P%]` (delivered D later), `seed=N`. TOPIC:
+    /// joint_states, image_raw, camera_info, edge, desired_trajectory, commands. Example:
+    /// stall:impedance_trajectory@2s+150ms,loss:image_raw=10%. `launch` injects the stalls live
+    /// (SIGSTOP, then SIGCONT).
+    #[arg(long, value_name = "SPEC")]
+    faults: Option<edge_servo::faults::FaultPlan>,
 }
 
 #[derive(Args)]
@@ -277,6 +286,37 @@ struct LaunchArgs {
     /// its world pauses when it stalls) and the nodes run with use_sim_time.
     #[arg(long)]
     wall_clock: bool,
+    /// Start NODE with COMMAND before its executable, as launch_ros's `prefix` (split on
+    /// whitespace; it must exec the node in its own process), for example `--prefix
+    /// 'sim_camera=ip netns exec cam'` to run it on another (network namespace) host, or
+    /// `taskset -c 1`. Repeatable.
+    #[arg(long, value_name = "NODE=COMMAND", value_parser = parse_prefix)]
+    prefix: Vec<(String, Vec<String>)>,
+    /// Do not record TOPIC in the bag (repeatable), as `ros2 bag record --exclude-topics`.
+    /// With the camera on another host, `--exclude-topic /camera/image_raw` keeps the images
+    /// off the network: RustDDS sends each 640 x 480 image as about a thousand small datagrams,
+    /// which doubles the cell's CPU use (see the README).
+    #[arg(long, value_name = "TOPIC")]
+    exclude_topic: Vec<String>,
+}
+
+/// `NODE=COMMAND` of `launch --prefix`.
+fn parse_prefix(s: &str) -> std::result::Result<(String, Vec<String>), String> {
+    let (node, command) = s
+        .split_once('=')
+        .ok_or_else(|| format!("'{s}': expected NODE=COMMAND"))?;
+    let node = node.trim();
+    if !edge_servo::ros::launch::NODES.contains(&node) {
+        return Err(format!(
+            "'{node}' is not a node of the cell ({})",
+            edge_servo::ros::launch::NODES.join(", ")
+        ));
+    }
+    let words: Vec<String> = command.split_whitespace().map(str::to_owned).collect();
+    if words.is_empty() {
+        return Err(format!("'{s}': the command for {node} is empty"));
+    }
+    Ok((node.to_owned(), words))
 }
 
 #[derive(Args)]
@@ -563,12 +603,17 @@ fn print_metrics(m: &edge_servo::metrics::Metrics) {
         m.accel_limit_hits,
         m.lag_s
     );
+    let fmt = |a: [f64; 6]| a.map(|a| format!("{a:.1}")).join(", ");
     println!(
         "  peak joint command acceleration [rad/s^2]: {}",
-        m.peak_joint_accel_command_radps2
-            .map(|a| format!("{a:.1}"))
-            .join(", ")
+        fmt(m.peak_joint_accel_command_radps2)
     );
+    if m.peak_joint_accel_taken_radps2 != m.peak_joint_accel_command_radps2 {
+        println!(
+            "  ... as the robot took them (a late answer repeats the last command): {}",
+            fmt(m.peak_joint_accel_taken_radps2)
+        );
+    }
 }
 
 fn launch(args: LaunchArgs) -> Result<()> {
@@ -608,7 +653,10 @@ fn launch(args: LaunchArgs) -> Result<()> {
         startup_timeout: 20.0,
         trace: args.trace,
         realtime: args.realtime,
+        prefix: args.prefix.iter().cloned().collect(),
         wall_clock: args.wall_clock,
+        faults: setup.faults.clone(),
+        exclude_topics: args.exclude_topic.clone(),
     };
     if args.trace {
         let _ = std::fs::remove_dir_all(out.join("trace"));
@@ -644,6 +692,19 @@ fn launch(args: LaunchArgs) -> Result<()> {
     std::fs::write(
         &metrics_file,
         serde_json::to_string_pretty(&metrics)? + "\n",
+    )?;
+    // What the nodes reported and how they ended, for scripts and tests.
+    let launch_file = out.join("launch.json");
+    let exits: std::collections::BTreeMap<&str, Option<i32>> =
+        run.exits.iter().map(|(n, c)| (n.as_str(), *c)).collect();
+    std::fs::write(
+        &launch_file,
+        serde_json::to_string_pretty(&serde_json::json!({
+            "report": report,
+            "exits": exits,
+            "interrupted": run.interrupted,
+            "faults": setup.faults,
+        }))? + "\n",
     )?;
     if sim_args.json {
         println!("{}", serde_json::to_string_pretty(&metrics)?);
@@ -761,9 +822,29 @@ fn launch(args: LaunchArgs) -> Result<()> {
             sim.metrics.mean_edge_distance_actual_m,
         );
         println!(
-            "  simulate, same layout and parameters: mean distance actual {:.2} mm; launch / simulate = {:.2}",
+            "  simulate, same layout, parameters{}: mean distance actual {:.2} mm; launch / simulate = {:.2}",
+            if setup.faults.is_empty() { "" } else { " and faults" },
             b * 1e3,
             a / b
+        );
+    }
+    // Every node must have left cleanly.
+    let failed: Vec<String> = run
+        .exits
+        .iter()
+        .filter(|(_, c)| *c != Some(0))
+        .map(|(n, c)| {
+            format!(
+                "{n} ({})",
+                c.map_or("killed".into(), |c| format!("exit {c}"))
+            )
+        })
+        .collect();
+    if !failed.is_empty() {
+        anyhow::bail!(
+            "not every node exited cleanly: {}; logs in {}",
+            failed.join(", "),
+            out.join("logs").display()
         );
     }
     Ok(())
@@ -994,6 +1075,9 @@ fn simulation_setup(args: &SimulateArgs) -> Result<SimulationSetup> {
         filter.m[0] = m;
     }
     setup.trajectory.trajectory.validate()?;
+    if let Some(f) = &args.faults {
+        setup.faults = f.clone();
+    }
     if let Some(f) = &args.layout {
         setup.camera.layout = std::fs::canonicalize(f)
             .with_context(|| format!("layout {}", f.display()))?
@@ -1114,14 +1198,33 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     );
     let c = &result.command;
     println!(
-        "  command stage: {} cycles fresh, {} bridged from the preview, {} stopping, {} held; \
-         the guard acted in {}",
+        "  command stage: {} cycles fresh, {} bridged from the preview, {} controlled stops ({} \
+         cycles stopping or stopped), {} holds ({} cycles); the guard acted in {}; the robot \
+         missed {} answers",
         c.fresh,
         c.bridged,
+        c.stops,
         c.stopping + c.stopped,
+        c.holds,
         c.holding,
-        c.guard_acted
+        c.guard_acted,
+        result.missed_answers
     );
+    if !setup.faults.is_empty() {
+        let n = &result.node;
+        println!(
+            "  faults: {} cycles without a joint state at impedance_trajectory, {} times the robot \
+             left the plan, {} stops and {} resumptions along the reference, {} camera fields \
+             skipped, {} ticks answered too late to matter, the world paused {:.0} ms",
+            n.cycles_without_joint_state,
+            n.divergences,
+            result.counters.stops,
+            result.counters.resumes,
+            result.fields_skipped,
+            result.answers_too_late,
+            result.world_paused_s * 1e3
+        );
+    }
     println!(
         "  wrote {} and {}",
         metrics_file.display(),

@@ -15,6 +15,7 @@ use nalgebra::Vector3;
 
 use crate::bag::BagReader;
 use crate::cell::CellConfig;
+use crate::faults::FaultPlan;
 use crate::kinematics::JointVector;
 use crate::layout::Layout;
 use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
@@ -57,9 +58,47 @@ pub struct LaunchOptions {
     pub trace: bool,
     /// Run the nodes under SCHED_FIFO at this priority.
     pub realtime: Option<i32>,
+    /// A command to start a node with, as launch_ros's `prefix` (`ip netns exec cam`, `gdb -ex
+    /// run --args`): the node's executable and arguments follow it. It must exec the node in
+    /// its own process (as `ip netns exec` and `taskset` do) for stalls and signals to reach it.
+    pub prefix: BTreeMap<String, Vec<String>>,
     /// Run the nodes on the system clock, the simulated robot catching up after it stalls (the
     /// old way), instead of on the robot's `/clock` with `use_sim_time`.
     pub wall_clock: bool,
+    /// Stalls to inject: each node named is stopped (SIGSTOP) at its time after the cell is up
+    /// and continued (SIGCONT) after its duration. Losses and late messages are refused (only
+    /// `simulate --faults` injects them).
+    pub faults: FaultPlan,
+    /// Topics the launch does not record (not those its report and metrics come from).
+    pub exclude_topics: Vec<String>,
+}
+
+/// Stops `pid` with SIGSTOP `at` after `up` for `duration`, on a thread of its own; the process
+/// is continued at the latest when `done` is set.
+fn stall_thread(
+    pid: u32,
+    up: Instant,
+    at: Duration,
+    duration: Duration,
+    done: std::sync::Arc<AtomicBool>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let wait_until = |until: Instant| {
+            while Instant::now() < until && !done.load(Ordering::SeqCst) {
+                std::thread::sleep((until - Instant::now()).min(Duration::from_millis(5)));
+            }
+        };
+        wait_until(up + at);
+        if done.load(Ordering::SeqCst) {
+            return;
+        }
+        let stopped = Instant::now();
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGSTOP) };
+        wait_until(stopped + duration);
+        // SAFETY: as above.
+        unsafe { libc::kill(pid as libc::pid_t, libc::SIGCONT) };
+    })
 }
 
 /// The `-p` arguments that put `node` on the cell's clock: `sim_joint_state` publishes
@@ -107,7 +146,14 @@ fn spawn(opts: &LaunchOptions, node: &str) -> Result<Child> {
     let logs = opts.out.join("logs");
     std::fs::create_dir_all(&logs)?;
     let log = File::create(logs.join(format!("{node}.log")))?;
-    let mut cmd = Command::new(&exe);
+    let mut cmd = match opts.prefix.get(node).map(Vec::as_slice) {
+        Some([program, args @ ..]) => {
+            let mut c = Command::new(program);
+            c.args(args).arg(&exe);
+            c
+        }
+        _ => Command::new(&exe),
+    };
     if opts.trace {
         cmd.env("EDGE_SERVO_TRACE_DIR", opts.out.join("trace"));
     }
@@ -139,6 +185,8 @@ pub fn interrupt_all(
     grace: Duration,
 ) -> Vec<(String, Option<i32>)> {
     for (_, c) in &children {
+        // A stopped process takes no SIGINT.
+        signal(c, libc::SIGCONT);
         signal(c, libc::SIGINT);
     }
     let deadline = Instant::now() + grace;
@@ -183,7 +231,27 @@ pub fn run(
         std::fs::remove_dir_all(&bag)
             .with_context(|| format!("removing the old bag {}", bag.display()))?;
     }
-    let topics: Vec<_> = CELL_TOPICS.to_vec();
+    if !opts.faults.losses.is_empty() || !opts.faults.late.is_empty() {
+        return Err(anyhow!(
+            "launch injects only stalls (stall:NODE@T+D); lost and late messages need \
+             `edge_servo simulate --faults`"
+        ));
+    }
+    for t in &opts.exclude_topics {
+        if t == topics::JOINT_STATES || t == topics::COMMANDS || t == topics::DIAGNOSTICS {
+            return Err(anyhow!(
+                "--exclude-topic {t}: the launch's report and metrics need it recorded"
+            ));
+        }
+        if !CELL_TOPICS.iter().any(|c| c.name == t) {
+            return Err(anyhow!("--exclude-topic {t}: not a topic of the cell"));
+        }
+    }
+    let topics: Vec<_> = CELL_TOPICS
+        .iter()
+        .filter(|t| !opts.exclude_topics.iter().any(|x| x == t.name))
+        .cloned()
+        .collect();
     let recorder = Recorder::start(&bag, &topics)?;
     let mut children = Vec::new();
     for node in NODES {
@@ -199,6 +267,8 @@ pub fn run(
     }
     // Wait for the cell to come up (the first message recorded), then run the passes.
     let started = Instant::now();
+    let stalls_done = std::sync::Arc::new(AtomicBool::new(false));
+    let mut stalls = Vec::new();
     let mut up: Option<Instant> = None;
     let mut interrupted = false;
     loop {
@@ -216,7 +286,9 @@ pub fn run(
             let text = std::fs::read_to_string(&log).unwrap_or_default();
             let lines: Vec<&str> = text.lines().collect();
             let tail = lines[lines.len().saturating_sub(5)..].join("\n");
+            stalls_done.store(true, Ordering::SeqCst);
             for (_, other) in &children {
+                signal(other, libc::SIGCONT);
                 signal(other, libc::SIGINT);
             }
             let _ = recorder.finish();
@@ -226,15 +298,38 @@ pub fn run(
             ));
         }
         match up {
-            None if recorder.messages() > 0 => up = Some(Instant::now()),
+            // Up: the robot is commanded (the whole chain runs).
+            None if recorder.messages_on(topics::COMMANDS) > 0 => {
+                let now = Instant::now();
+                up = Some(now);
+                for stall in &opts.faults.stalls {
+                    let (_, child) = children
+                        .iter()
+                        .find(|(n, _)| *n == stall.node)
+                        .expect("fault plans name nodes of the cell");
+                    stalls.push(stall_thread(
+                        child.id(),
+                        now,
+                        Duration::from_secs_f64(stall.at),
+                        Duration::from_secs_f64(stall.duration),
+                        stalls_done.clone(),
+                    ));
+                }
+            }
             None if started.elapsed().as_secs_f64() > opts.startup_timeout => {
+                let counts: Vec<String> = CELL_TOPICS
+                    .iter()
+                    .map(|t| format!("{} {}", t.name, recorder.messages_on(t.name)))
+                    .collect();
                 for (_, c) in &children {
                     signal(c, libc::SIGINT);
                 }
                 let _ = recorder.finish();
                 return Err(anyhow!(
-                    "no message from the cell after {} s (logs in {})",
+                    "no command from the cell after {} s; messages recorded: {} (the nodes' \
+                     logs and /diagnostics in the bag say why: {})",
                     opts.startup_timeout,
+                    counts.join(", "),
                     opts.out.join("logs").display()
                 ));
             }
@@ -247,6 +342,11 @@ pub fn run(
             }
             None => {}
         }
+    }
+    // Every stalled node continued, so that it can take the SIGINT.
+    stalls_done.store(true, Ordering::SeqCst);
+    for t in stalls {
+        let _ = t.join();
     }
     // CPU use so far, then stop the nodes, give them time to leave the graph, then the
     // recorder.
@@ -388,6 +488,7 @@ pub fn metrics_from_bag(
     let f = &trajectory.filter;
     let options = MetricsOptions {
         cycle_time: t0,
+        rest_command: Some(cell.start),
         ..Default::default()
     };
     let mut m = metrics::compute(
@@ -401,11 +502,15 @@ pub fn metrics_from_bag(
         ),
     );
     m.accel_limit_hits = hits;
+    // The commands the stage sent, one per tick in publish order, from the arm at rest.
+    let sent: Vec<JointVector> = commands.iter().map(|c| c.1).collect();
+    m.peak_joint_accel_command_radps2 =
+        metrics::peak_second_difference(&sent, Some(cell.start), t0);
     Ok((m, report))
 }
 
 /// What the nodes' last diagnostics of a run say about it.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct CellReport {
     pub robot: Option<RobotReport>,
     /// `joint_feedforward`'s command stage.
@@ -415,7 +520,7 @@ pub struct CellReport {
 }
 
 /// `impedance_trajectory`'s counters of stops and resumptions.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TrajectoryReport {
     pub stops: u64,
     pub resumes: u64,
@@ -427,7 +532,7 @@ pub struct TrajectoryReport {
 /// How the simulated robot fared, from the last `sim_joint_state` diagnostics of a run: the
 /// cycles in which it had to hold its last command because no new one came in time (the chain
 /// joint state, trajectory, command missed the cycle), and how late it woke for its own cycles.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RobotReport {
     /// Cycles since the first command.
     pub cycles_commanded: u64,

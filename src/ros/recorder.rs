@@ -89,6 +89,8 @@ fn sink_for(node: &mut Node, writer: &mut BagWriter, topic: &CellTopic) -> Resul
 pub struct Recorder {
     stop: Arc<AtomicBool>,
     messages: Arc<AtomicU64>,
+    /// Messages per topic, in the order of the topics given.
+    per_topic: Arc<Vec<(&'static str, AtomicU64)>>,
     first: Arc<AtomicU64>,
     thread: Option<std::thread::JoinHandle<Result<BagMetadata>>>,
 }
@@ -115,16 +117,21 @@ impl Recorder {
             .collect::<Result<Vec<_>>>()?;
         let stop = Arc::new(AtomicBool::new(false));
         let messages = Arc::new(AtomicU64::new(0));
+        let per_topic: Arc<Vec<(&'static str, AtomicU64)>> =
+            Arc::new(topics.iter().map(|t| (t.name, AtomicU64::new(0))).collect());
         let first = Arc::new(AtomicU64::new(0));
         let thread = {
             let (stop, messages, first) = (stop.clone(), messages.clone(), first.clone());
+            let counts = per_topic.clone();
             std::thread::Builder::new()
                 .name("recorder".into())
                 .spawn(move || -> Result<BagMetadata> {
                     while !stop.load(Ordering::SeqCst) {
                         let mut got = 0;
-                        for sink in sinks.iter_mut() {
-                            got += sink.drain(&mut writer)?;
+                        for (sink, (_, count)) in sinks.iter_mut().zip(counts.iter()) {
+                            let n = sink.drain(&mut writer)?;
+                            count.fetch_add(n as u64, Ordering::SeqCst);
+                            got += n;
                         }
                         if got > 0 {
                             messages.fetch_add(got as u64, Ordering::SeqCst);
@@ -152,6 +159,7 @@ impl Recorder {
         Ok(Recorder {
             stop,
             messages,
+            per_topic,
             first,
             thread: Some(thread),
         })
@@ -160,6 +168,14 @@ impl Recorder {
     /// Messages written so far.
     pub fn messages(&self) -> u64 {
         self.messages.load(Ordering::SeqCst)
+    }
+
+    /// Messages written so far on `topic` (0 for a topic not recorded).
+    pub fn messages_on(&self, topic: &str) -> u64 {
+        self.per_topic
+            .iter()
+            .find(|(name, _)| *name == topic)
+            .map_or(0, |(_, n)| n.load(Ordering::SeqCst))
     }
 
     /// Wall time of the first message [ns since the epoch], 0 before it.
