@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod cell;
+pub mod launch;
 
 use std::path::Path;
 use std::process::Command;
