@@ -156,6 +156,20 @@ fn lost_and_late_messages_degrade_gracefully() {
     // Lost trajectories are bridged; late ones past the deadline too.
     let (r, _) = run("loss:desired_trajectory=10%");
     assert!(r.command.bridged > 20, "{:?}", r.command);
+    // Lost commands are what the cell does not guarantee: the robot holds its last one in
+    // those cycles (a velocity step the stage cannot see), counted as missed answers and seen in
+    // the peaks as taken, while the commands sent stay within the guard.
+    let (r, commands) = run("loss:commands=2%");
+    assert!(r.missed_answers > 0, "{:?}", r.command);
+    let peak = peak_steps(&commands, 0.012);
+    let taken = r.metrics.peak_joint_accel_taken_radps2;
+    for j in 0..6 {
+        assert!(peak[j] <= r.guard_bound_radps2[j] * (1.0 + 1e-9));
+    }
+    assert!(
+        (0..6).any(|j| taken[j] > 2.0 * r.metrics.peak_joint_accel_command_radps2[j]),
+        "the held cycles show in the peaks as taken: {taken:?}"
+    );
     // Every image lost: the tool stops along the reference and stays there.
     let (r, _) = run("loss:image_raw=100%");
     assert_eq!(r.counters.stops, 1);
