@@ -8,7 +8,7 @@
 # Create the venv first with scripts/setup-python.sh. scripts/venv-python
 # sources this file and execs the venv's python.
 #
-# What is set, and why (found by trial; see /work/notes/python-ros.md):
+# What is set, and why (found by trial with the registry's Jazzy wheels):
 #   LD_LIBRARY_PATH   <venv>/lib (all ROS .so files: librcl, librmw_fastrtps_cpp,
 #                     libfastrtps, *__rosidl_typesupport_*.so) and every
 #                     <site-packages>/ros_*.libs dir (auditwheel-vendored

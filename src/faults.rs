@@ -30,13 +30,7 @@ use std::str::FromStr;
 use serde::Serialize;
 
 /// The nodes of the cell, which a stall can name.
-pub const NODES: [&str; 5] = [
-    "sim_joint_state",
-    "sim_camera",
-    "edge_extractor",
-    "impedance_trajectory",
-    "joint_feedforward",
-];
+pub use crate::nodes::NODES;
 
 /// A malformed fault spec.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

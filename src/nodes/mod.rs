@@ -3,6 +3,15 @@
 //! or come in as arguments), so the node binaries only wire them to DDS, and
 //! `edge_servo simulate` drives the very same code.
 
+/// The nodes of the cell, in start order (node name = binary name).
+pub const NODES: [&str; 5] = [
+    "sim_joint_state",
+    "sim_camera",
+    "edge_extractor",
+    "impedance_trajectory",
+    "joint_feedforward",
+];
+
 pub mod edge_extractor;
 pub mod impedance_trajectory;
 pub mod joint_feedforward;

@@ -31,13 +31,7 @@ use crate::ros::topics::{self, CELL_TOPICS};
 use crate::trajectory::TrajectoryParams;
 
 /// The nodes of the cell, in start order.
-pub const NODES: [&str; 5] = [
-    "sim_joint_state",
-    "sim_camera",
-    "edge_extractor",
-    "impedance_trajectory",
-    "joint_feedforward",
-];
+pub use crate::nodes::NODES;
 
 /// What to launch.
 #[derive(Debug, Clone)]
