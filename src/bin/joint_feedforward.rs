@@ -97,6 +97,7 @@ fn run() -> Result<()> {
     };
     let mut pending: Option<Pending> = None;
     let mut phase = CyclePhase::new(16);
+    let mut ticks_past = 0u64;
     let mut last_joint_state: Option<Instant> = None;
     let mut last_fresh: Option<Instant> = None;
     let (mut bad_states, mut bad_trajectories, mut superseded) = (0u64, 0u64, 0u64);
@@ -115,7 +116,15 @@ fn run() -> Result<()> {
             let mut wake = FutureExt::fuse(async_io::Timer::at(wake_at));
             select! {
                 r = joint_stream.next() => {
-                    let Some(Ok((msg, info))) = r else { continue };
+                    let Some(Ok((mut msg, mut info))) = r else { continue };
+                    // Joint states already waiting behind this one (this process was stopped
+                    // or descheduled): the robot has left those ticks, it took no command for
+                    // them. Only the newest is answered; the stage sees the gap, as simulate
+                    // does, instead of answering the backlog in a burst.
+                    while let Ok(Some((newer, newer_info))) = joints.take() {
+                        ticks_past += 1;
+                        (msg, info) = (newer, newer_info);
+                    }
                     match out.order.joint_state(&msg) {
                         Ok((q, _)) => {
                             let now = Instant::now();
@@ -281,6 +290,7 @@ fn run() -> Result<()> {
                 ("trajectories_dropped", bad_trajectories.to_string()),
                 ("joint_states_dropped", bad_states.to_string()),
                 ("ticks_superseded", superseded.to_string()),
+                ("ticks_past", ticks_past.to_string()),
                 ("n_d", config.gains.n_d.to_string()),
                 (
                     "guard_bound_radps2",

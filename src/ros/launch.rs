@@ -232,7 +232,14 @@ pub fn run(
         ));
     }
     for t in &opts.exclude_topics {
-        if t == topics::JOINT_STATES || t == topics::COMMANDS || t == topics::DIAGNOSTICS {
+        let needed = [
+            topics::JOINT_STATES,
+            topics::COMMANDS,
+            topics::DIAGNOSTICS,
+            topics::DESIRED_TRAJECTORY,
+            topics::DESIRED_PATH,
+        ];
+        if needed.contains(&t.as_str()) {
             return Err(anyhow!(
                 "--exclude-topic {t}: the launch's report and metrics need it recorded"
             ));
@@ -441,10 +448,9 @@ pub fn metrics_from_bag(
     let mut trace = Vec::new();
     let mut ci = 0;
     let mut command = cell.start;
+    // The command of every cycle, also those without a desired path recorded.
+    let mut taken = Vec::with_capacity(states.len());
     for (i, (stamp, _, q)) in states.iter().enumerate() {
-        let Some(d) = desired.get(stamp) else {
-            continue;
-        };
         let t = &(*stamp as f64 * 1e-9);
         // The command of this cycle: the newest sent before the robot published its next
         // joint state (it takes the newest command, steps, then publishes). Both are the
@@ -457,6 +463,10 @@ pub fn metrics_from_bag(
             command = commands[ci].1;
             ci += 1;
         }
+        taken.push(command);
+        let Some(d) = desired.get(stamp) else {
+            continue;
+        };
         let tau = t - t_first - trajectory.start_delay;
         let reference = cell.reference.state(tau.max(0.0)).position;
         let actual = cell.ik.fk(q).translation.vector;
@@ -500,6 +510,7 @@ pub fn metrics_from_bag(
     let sent: Vec<JointVector> = commands.iter().map(|c| c.1).collect();
     m.peak_joint_accel_command_radps2 =
         metrics::peak_second_difference(&sent, Some(cell.start), t0);
+    m.peak_joint_accel_taken_radps2 = metrics::peak_second_difference(&taken, Some(cell.start), t0);
     Ok((m, report))
 }
 
