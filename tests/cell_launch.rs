@@ -196,7 +196,13 @@ fn every_node_stalled_live_is_bridged_or_stopped_and_the_cell_goes_on() {
             _ => {
                 assert!(counter(&run, "command", "holds") >= 1, "{what}");
                 assert!(
-                    said("joint_feedforward", &["holding the robot's last command"]),
+                    said(
+                        "joint_feedforward",
+                        &[
+                            "holding the robot's last command",
+                            "held the robot's last command"
+                        ]
+                    ),
                     "{what}"
                 );
                 assert!(counter(&run, "trajectory", "resumes") >= 1, "{what}");

@@ -104,7 +104,14 @@ fn run() -> Result<()> {
     let mut last_reason = String::new();
     let mut next_housekeeping = Instant::now();
     let mut next_diag = Instant::now();
-    let mut reported: (Option<Source>, bool) = (None, false);
+    let mut reported: (Option<Source>, bool, u64) = (None, false, 0);
+    // Holds already reported: a hold after this process itself stalled can end at the very
+    // next tick (a trajectory from the held position is already waiting), so it is reported
+    // as an event, at once and once, not only while it lasts.
+    let mut holds_reported = 0u64;
+    // Ticks unanswered as of the last report (a stall's gap may reach the stage in parts, as
+    // RustDDS hands over the backlog).
+    let mut missed_reported = 0u64;
 
     futures::executor::block_on(async {
         let mut trajectory_stream = Box::pin(trajectories.async_stream());
@@ -206,7 +213,8 @@ fn run() -> Result<()> {
             // A change of where the commands come from, or of joint states coming, is reported
             // at once.
             let stale = last_joint_state.is_some_and(|t| t.elapsed() > timeout);
-            if (stage.last_source(), stale) != reported {
+            let now_reported = (stage.last_source(), stale, stage.counters().holds);
+            if now_reported != reported {
                 (next_housekeeping, next_diag) = (now, now);
             }
             if now < next_housekeeping {
@@ -227,7 +235,7 @@ fn run() -> Result<()> {
                 continue;
             }
             next_diag = now + Duration::from_secs(1);
-            reported = (stage.last_source(), stale);
+            reported = now_reported;
             let since_fresh = last_fresh.map_or("no trajectory yet".to_string(), |t| {
                 format!(
                     "no fresh trajectory for {:.0} ms",
@@ -270,9 +278,17 @@ fn run() -> Result<()> {
                 (_, Some(Source::Holding)) => (
                     DiagnosticStatus::ERROR,
                     format!(
-                        "holding the robot's last command after {} unanswered cycles, until a \
-                         trajectory from there arrives",
-                        stage.counters().missed
+                        "holding the robot's last command ({} cycles unanswered since the last \
+                         report), until a trajectory from there arrives",
+                        stage.counters().missed - missed_reported
+                    ),
+                ),
+                _ if stage.counters().holds > holds_reported => (
+                    DiagnosticStatus::ERROR,
+                    format!(
+                        "held the robot's last command ({} cycles unanswered since the last \
+                         report: this node did not run), then took a trajectory from there",
+                        stage.counters().missed - missed_reported
                     ),
                 ),
                 (_, Some(Source::Bridged)) => (
@@ -285,6 +301,8 @@ fn run() -> Result<()> {
                 (_, Some(Source::Fresh)) => (DiagnosticStatus::OK, "commanding".to_string()),
             };
             last_reason.clear();
+            holds_reported = stage.counters().holds;
+            missed_reported = stage.counters().missed;
             let mut values = DiagnosticStatus::key_values(stage.counters());
             let extra = [
                 ("trajectories_dropped", bad_trajectories.to_string()),

@@ -230,6 +230,10 @@ pub fn exits_clean(run: &Run, what: &str) {
     }
 }
 
+/// A counter of the launch's report (`launch.json`); a part or key it lacks fails the test, so
+/// a renamed counter cannot pass as zero.
 pub fn counter(run: &Run, part: &str, key: &str) -> u64 {
-    run.launch["report"][part][key].as_u64().unwrap_or(0)
+    run.launch["report"][part][key]
+        .as_u64()
+        .unwrap_or_else(|| panic!("launch.json has no report.{part}.{key}:\n{}", run.launch))
 }
