@@ -1,7 +1,26 @@
 //! edge_servo: camera-guided edge following for industrial robots, with the impedance-based
-//! path smoothing of Lange, Frommberger and Hirzinger. The cores (kinematics, robot model,
-//! camera, edge extraction, impedance filter, feedforward, ...) never touch the middleware or read
-//! a clock; `ros` and `src/bin` wrap them in ROS 2 nodes.
+//! path smoothing of Lange, Frommberger and Hirzinger.
+//!
+//! The modules, by layer:
+//!
+//! - **cores**, no middleware and no clock (times come in as arguments): [`kinematics`] (URDF
+//!   chain, FK, Jacobian, IK), [`robot`] (the simulated robot), [`reference`] (the programmed
+//!   motion x_r), [`metrics`];
+//! - **sensing**: [`layout`] (the work piece and its edge), [`camera`], [`render`], [`image`],
+//!   [`edge`] (sub-pixel extraction and the sensed path), [`joint_history`];
+//! - **control**: [`impedance`] (sections 3.1 to 3.3 of the paper), [`trajectory`] (the
+//!   desired path and joint trajectory every cycle), [`feedforward`] (eq. 1), [`training`]
+//!   (learning its gains);
+//! - **nodes**: [`nodes`], each node's behaviour as a plain state machine, and [`sim`], which
+//!   drives the same state machines as a deterministic discrete-event cell, with [`faults`];
+//!   [`sweep`] and [`tune`] run it over filter settings;
+//! - **config**: [`params`] (ROS parameter files and overrides), [`config`] (each node's
+//!   parameters), [`cell`] (the robot model, limits and reference built from them);
+//! - **bag**: [`bag`], rosbag2 on MCAP (write, read, info, repair);
+//! - **ros**: [`ros`], the ROS 2 runtime (node helper, `--ros-args`, parameter services, wire
+//!   messages, CDR, topics and QoS);
+//! - **tools**: [`tools`], record, play, launch, the simulation's bag and timing traces, as the
+//!   `edge_servo` command line uses them; [`plot`], the figures.
 
 pub mod bag;
 pub mod camera;
@@ -25,5 +44,7 @@ pub mod robot;
 pub mod ros;
 pub mod sim;
 pub mod sweep;
+pub mod tools;
 pub mod training;
 pub mod trajectory;
+pub mod tune;

@@ -18,9 +18,9 @@ use std::time::{Duration, Instant};
 
 use edge_servo::cell::CellConfig;
 use edge_servo::ros::interfaces::type_hash_of;
-use edge_servo::ros::launch::interrupt_all;
 use edge_servo::ros::msg::{EdgeObservation, Header, Point, Pose, Quaternion, Time};
 use edge_servo::ros::{msg_text, msgdef, RosMessage};
+use edge_servo::tools::launch::interrupt_all;
 use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");

@@ -58,7 +58,7 @@ impl Cell {
 
     /// Stops every node with SIGINT; their exit codes (None: had to be killed).
     fn stop(&mut self) -> Vec<(String, Option<i32>)> {
-        edge_servo::ros::launch::interrupt_all(
+        edge_servo::tools::launch::interrupt_all(
             self.children.drain(..).collect(),
             Duration::from_secs(5),
         )

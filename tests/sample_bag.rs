@@ -17,8 +17,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use edge_servo::bag::BagReader;
-use edge_servo::ros::launch::interrupt_all;
 use edge_servo::ros::msg::{EdgeObservation, JointTrajectory};
+use edge_servo::tools::launch::interrupt_all;
 
 mod common;
 

@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 use common::cell::{fresh_domain, Cell, NODES};
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::DiagnosticArray;
-use edge_servo::ros::recorder::Recorder;
 use edge_servo::ros::topics::{cell_topic, COMMANDS, DIAGNOSTICS};
+use edge_servo::tools::record::Recorder;
 
 fn ns_now() -> u64 {
     std::time::SystemTime::now()

@@ -23,7 +23,7 @@ use crate::ros::RosMessage;
 
 /// Compression of the MCAP chunks (invisible to rosbag2's `compression_*` fields; Jazzy reads
 /// all three).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum ChunkCompression {
     /// Uncompressed chunks, rosbag2's default.
     #[default]

@@ -24,7 +24,7 @@ use edge_servo::ros::msg::{
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
 use edge_servo::ros::topics;
-use edge_servo::ros::trace::Trace;
+use edge_servo::tools::trace::Trace;
 use edge_servo::trajectory::Mode;
 use futures::{select, StreamExt};
 use nalgebra::Point3;

@@ -26,7 +26,7 @@ use edge_servo::ros::msg::{
 use edge_servo::ros::node::{reliable_qos, RosNode};
 use edge_servo::ros::timing::PeriodStats;
 use edge_servo::ros::topics;
-use edge_servo::ros::trace::Trace;
+use edge_servo::tools::trace::Trace;
 use futures::{select, FutureExt, StreamExt};
 use ros2_client::builtin_interfaces::Time;
 

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU16, Ordering};
 use std::time::Duration;
 
 /// The nodes of the cell, in start order.
-pub const NODES: [&str; 5] = edge_servo::ros::launch::NODES;
+pub const NODES: [&str; 5] = edge_servo::tools::launch::NODES;
 
 /// The path of a node's binary.
 pub fn binary(node: &str) -> &'static str {
@@ -131,7 +131,7 @@ impl Cell {
 
     /// Stops every node with SIGINT; their exit codes (None: had to be killed).
     pub fn stop(&mut self) -> Vec<(String, Option<i32>)> {
-        edge_servo::ros::launch::interrupt_all(
+        edge_servo::tools::launch::interrupt_all(
             self.children.drain(..).collect(),
             Duration::from_secs(5),
         )

@@ -90,8 +90,8 @@ pub fn parse_remap(text: &str) -> Result<(String, String), PlayError> {
         PlayError::Options(format!("--remap {text}: expected FROM:=TO (e.g. /a:=/b)"))
     })?;
     let (from, to) = (
-        crate::ros::record::absolute_topic(from.trim()),
-        crate::ros::record::absolute_topic(to.trim()),
+        crate::tools::record::absolute_topic(from.trim()),
+        crate::tools::record::absolute_topic(to.trim()),
     );
     for name in [&from, &to] {
         raw::dds_topic_name(name)
@@ -321,7 +321,7 @@ pub fn play(
     let wanted: Vec<String> = options
         .topics
         .iter()
-        .map(|t| crate::ros::record::absolute_topic(t))
+        .map(|t| crate::tools::record::absolute_topic(t))
         .collect();
     for w in &wanted {
         if reader.topic(w).is_none() {

@@ -25,9 +25,9 @@ use crate::ros::msg::{
     DiagnosticArray, DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory,
     Path as PathMsg,
 };
-use crate::ros::recorder::Recorder;
 use crate::ros::timing::Window;
 use crate::ros::topics::{self, CELL_TOPICS};
+use crate::tools::record::Recorder;
 use crate::trajectory::TrajectoryParams;
 
 /// The nodes of the cell, in start order.
@@ -48,7 +48,7 @@ pub struct LaunchOptions {
     pub run_time: f64,
     /// Longest wait for the first joint state [s].
     pub startup_timeout: f64,
-    /// Write timing traces of the nodes into `out/trace` (see [`crate::ros::trace`]).
+    /// Write timing traces of the nodes into `out/trace` (see [`crate::tools::trace`]).
     pub trace: bool,
     /// Run the nodes under SCHED_FIFO at this priority.
     pub realtime: Option<i32>,
