@@ -531,15 +531,15 @@ impl CommandStage {
         let own = self.desired(t).unwrap_or(*measured);
         let theirs = candidate.sample(t);
         let gap = (theirs - own).abs().max();
-        // From rest the first step of the desired angles is a second difference, within the
-        // joint's own limit: at most a_max T0^2 (impedance_trajectory plans within a fraction
-        // of it), with a quarter for the sampling between points. Not the guard's bound: that
-        // is what eq. (1) may add on top (3 to 4.7 times a_max with the default gains), and a
-        // plan still moving at several rad/s would pass it as "starting at rest".
+        // From rest the first step is a second difference: the guard's bound. (Not the joint's
+        // own limit a_max T0^2: after a hold of a few cycles, when the stage itself was
+        // descheduled, the plan it left is still within rejoin_tolerance and moving; the guard
+        // steers the command back onto it within B, while a test against a_max would hold the
+        // arm until impedance_trajectory re-synchronised from rest, a stop of half a second
+        // for a hiccup of 50 ms.)
         let t0 = self.params.cycle_time;
         let step = (candidate.sample(t + t0) - theirs).abs();
-        let from_rest = self.max_acceleration * (1.25 * t0 * t0);
-        let too_fast = (0..N_JOINTS).find(|&j| step[j] > from_rest[j]);
+        let too_fast = (0..N_JOINTS).find(|&j| step[j] > self.bound[j]);
         let at_rest = match &self.following {
             Following::Nothing | Following::Hold(_) => true,
             Following::Plan(p) => t >= p.end() + p.stop_time,
@@ -548,8 +548,8 @@ impl CommandStage {
             self.counters.trajectories_discontinuous += 1;
             self.last_rejection = Some(format!(
                 "a trajectory moving where the arm is at rest (joint {j} steps {:.4} rad in its \
-                 first cycle, its limit allows {:.4} rad from rest): not taken",
-                step[j], from_rest[j]
+                 first cycle, the guard lets {:.4} rad through from rest): not taken",
+                step[j], self.bound[j]
             ));
         } else if gap <= self.params.rejoin_tolerance {
             self.following = Following::Plan(candidate);
@@ -959,9 +959,7 @@ mod tests {
     }
 
     #[test]
-    fn after_a_hold_only_a_trajectory_from_rest_within_the_joint_limits_is_taken() {
-        // The learned gains: the guard's bound is 3 to 4.7 times the joints' limits, so a test
-        // against it would let a plan still moving at speed through as "from rest".
+    fn after_a_hold_a_trajectory_is_taken_only_if_the_guard_can_start_it_from_rest() {
         let mut s = stage_with(&learned());
         for k in 0..10 {
             send(&mut s, k);
@@ -972,21 +970,31 @@ mod tests {
         assert_eq!(held.source, Source::Holding);
         let q = held.command;
         let times: Vec<f64> = (0..16).map(|i| i as f64 * T0).collect();
-        let a = limits() * (T0 * T0);
-        // Where the arm is, but moving: its first step twice the limit from rest (still within
-        // the guard's bound).
-        assert!((a * 2.0 - s.guard_bound_acceleration() * (T0 * T0)).max() < 0.0);
-        let moving: Vec<JointVector> = (0..16).map(|i| q + a * (2.0 * i as f64)).collect();
+        let b = s.guard_bound_acceleration() * (T0 * T0);
+        // Where the arm is, but its first step beyond what the guard lets through from rest.
+        let moving: Vec<JointVector> = (0..16).map(|i| q + b * (1.5 * i as f64)).collect();
         s.on_trajectory(tick(31), &times, &moving).unwrap();
         assert_eq!(s.answer(tick(31), &q).unwrap().source, Source::Holding);
         let why = s.take_rejection().unwrap();
         assert!(why.contains("moving where the arm is at rest"), "{why}");
-        // Accelerating from rest at 0.8 of the limits (as impedance_trajectory plans): taken.
-        let from_rest: Vec<JointVector> = (0..16)
-            .map(|i| q + a * (0.4 * (i * (i + 1)) as f64))
-            .collect();
-        s.on_trajectory(tick(32), &times, &from_rest).unwrap();
-        assert_eq!(s.answer(tick(32), &q).unwrap().source, Source::Fresh);
+        // Within it (a plan the stage left a few cycles ago, still moving): taken, and the
+        // guard keeps every command within its bound from the held one.
+        let rejoin: Vec<JointVector> = (0..16).map(|i| q + b * (0.5 * i as f64)).collect();
+        s.on_trajectory(tick(32), &times, &rejoin).unwrap();
+        let mut commands = vec![q, q];
+        for k in 32..40 {
+            let a = s.answer(tick(k), &q).unwrap();
+            assert_ne!(a.source, Source::Holding, "tick {k}");
+            commands.push(a.command);
+        }
+        for (i, d) in second_differences(&commands).iter().enumerate() {
+            for jnt in 0..N_JOINTS {
+                assert!(
+                    d[jnt].abs() <= b[jnt] * (1.0 + 1e-9),
+                    "cycle {i}, joint {jnt}"
+                );
+            }
+        }
     }
 
     #[test]
