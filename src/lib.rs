@@ -21,7 +21,13 @@
 //!   messages, CDR, topics and QoS);
 //! - **tools**: [`tools`], record, play, launch, the simulation's bag and timing traces, as the
 //!   `edge_servo` command line uses them; [`plot`], the figures.
+//!
+//! Features: `ros` (DDS, the wire messages, bags, the nodes' runtime and the tools) and `cli`
+//! (the command line's arguments, progress bars and plots), both on by default. Without them
+//! (`default-features = false`) the crate is the pure cores, nodes and simulation; `ros` keeps
+//! only [`ros::topics`]' names.
 
+#[cfg(feature = "ros")]
 pub mod bag;
 pub mod camera;
 pub mod cell;
@@ -37,6 +43,7 @@ pub mod layout;
 pub mod metrics;
 pub mod nodes;
 pub mod params;
+#[cfg(feature = "cli")]
 pub mod plot;
 pub mod reference;
 pub mod render;
@@ -44,6 +51,7 @@ pub mod robot;
 pub mod ros;
 pub mod sim;
 pub mod sweep;
+#[cfg(feature = "ros")]
 pub mod tools;
 pub mod training;
 pub mod trajectory;

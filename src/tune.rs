@@ -227,6 +227,7 @@ impl ObservedEdge {
     }
 
     /// The edge seen in a bag's `/edge_servo/edge`.
+    #[cfg(feature = "ros")]
     pub fn from_bag(dir: &std::path::Path) -> Result<Self, crate::bag::BagError> {
         use crate::ros::msg::EdgeObservation;
         let reader = crate::bag::BagReader::open(dir)?;

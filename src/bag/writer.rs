@@ -23,7 +23,8 @@ use crate::ros::RosMessage;
 
 /// Compression of the MCAP chunks (invisible to rosbag2's `compression_*` fields; Jazzy reads
 /// all three).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum ChunkCompression {
     /// Uncompressed chunks, rosbag2's default.
     #[default]

@@ -1,13 +1,6 @@
 //! The topics of the cell: names, message types and QoS, the same for the nodes, the bags that
-//! `edge_servo simulate` writes, the recorder of `edge_servo launch` and the README's table.
-
-use crate::bag::TopicSpec;
-use crate::bag::{Durability, History, QosProfile, Reliability};
-use crate::ros::msg::{
-    CameraInfo, Clock, DiagnosticArray, EdgeObservation, Float64MultiArray, Image, JointState,
-    JointTrajectory, Log, Path,
-};
-use crate::ros::RosMessage;
+//! `edge_servo simulate` writes, the recorder of `edge_servo launch` and the README's table. The
+//! names are there without the `ros` feature too (the faults name topics by them).
 
 pub const JOINT_STATES: &str = "/joint_states";
 pub const IMAGE: &str = "/camera/image_raw";
@@ -21,6 +14,19 @@ pub const DIAGNOSTICS: &str = "/diagnostics";
 pub const ROSOUT: &str = "/rosout";
 pub const CLOCK: &str = "/clock";
 
+#[cfg(feature = "ros")]
+use crate::bag::TopicSpec;
+#[cfg(feature = "ros")]
+use crate::bag::{Durability, History, QosProfile, Reliability};
+#[cfg(feature = "ros")]
+use crate::ros::msg::{
+    CameraInfo, Clock, DiagnosticArray, EdgeObservation, Float64MultiArray, Image, JointState,
+    JointTrajectory, Log, Path,
+};
+#[cfg(feature = "ros")]
+use crate::ros::RosMessage;
+
+#[cfg(feature = "ros")]
 /// How a topic is published.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TopicQos {
@@ -30,6 +36,7 @@ pub enum TopicQos {
     Reliable(u64),
 }
 
+#[cfg(feature = "ros")]
 impl TopicQos {
     /// The profile as a bag records it.
     pub fn bag_profile(self) -> QosProfile {
@@ -63,6 +70,7 @@ impl TopicQos {
     }
 }
 
+#[cfg(feature = "ros")]
 /// One topic of the cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CellTopic {
@@ -73,6 +81,7 @@ pub struct CellTopic {
     pub publisher: &'static str,
 }
 
+#[cfg(feature = "ros")]
 impl CellTopic {
     /// The topic as a bag records it.
     pub fn spec(&self) -> TopicSpec {
@@ -93,6 +102,7 @@ impl CellTopic {
     }
 }
 
+#[cfg(feature = "ros")]
 /// Every topic of the cell.
 pub const CELL_TOPICS: &[CellTopic] = &[
     CellTopic {
@@ -151,11 +161,13 @@ pub const CELL_TOPICS: &[CellTopic] = &[
     },
 ];
 
+#[cfg(feature = "ros")]
 /// The cell topic called `name`.
 pub fn cell_topic(name: &str) -> Option<&'static CellTopic> {
     CELL_TOPICS.iter().find(|t| t.name == name)
 }
 
+#[cfg(feature = "ros")]
 /// The QoS of a cell topic for ros2-client (reliable, keep last 10 for a topic not in the table).
 pub fn qos(name: &str) -> ros2_client::QosProfile {
     cell_topic(name)

@@ -79,7 +79,7 @@ def same(got, want, path: str) -> bool:
         if not isinstance(got, list) or len(got) != len(want):
             fail(f'{path}: got {got!r}, want {want!r}')
             return False
-        return all(same(g, w, f'{path}[{i}]') for i, (g, w) in enumerate(zip(got, want)))
+        return all(same(g, w, f'{path}[{i}]') for i, (g, w) in enumerate(zip(got, want, strict=True)))
     if isinstance(want, float) or isinstance(got, float):
         if got == want or math.isclose(got, want, rel_tol=1e-7, abs_tol=0.0):
             return True
@@ -121,7 +121,7 @@ def read_with_mcap_ros2(mcap_path: pathlib.Path, expected: dict) -> None:
     want_messages = expected['messages']
     if len(got) != len(want_messages):
         fail(f'mcap: {len(got)} messages, want {len(want_messages)}')
-    for i, ((schema, channel, message, decoded), want) in enumerate(zip(got, want_messages)):
+    for i, ((schema, channel, message, decoded), want) in enumerate(zip(got, want_messages, strict=False)):
         where = f'mcap message {i} ({want["topic"]})'
         if channel.topic != want['topic'] or schema.name != want['type']:
             fail(f'{where}: topic {channel.topic} type {schema.name}')
@@ -145,7 +145,7 @@ def qos_names(qos) -> dict:
 
 def read_with_rosbags(bag_dir: pathlib.Path, expected: dict) -> None:
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     with Reader(bag_dir) as reader:
         if reader.message_count != len(expected['messages']):
@@ -186,7 +186,7 @@ def read_with_rosbags(bag_dir: pathlib.Path, expected: dict) -> None:
     # rosbags yields messages in log-time order; ties may come in any order.
     got.sort(key=lambda g: (g[1], g[0].topic))
     want_messages = sorted(want_messages, key=lambda w: (w['log_time'], w['topic']))
-    for i, ((conn, timestamp, msg), want) in enumerate(zip(got, want_messages)):
+    for i, ((conn, timestamp, msg), want) in enumerate(zip(got, want_messages, strict=False)):
         where = f'rosbags message {i} ({want["topic"]})'
         if conn.topic != want['topic'] or timestamp != want['log_time']:
             fail(f'{where}: topic {conn.topic} time {timestamp}')

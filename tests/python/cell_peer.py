@@ -7,16 +7,13 @@ ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE come from the environment.
 
 import argparse
 import json
-import math
-import sys
 import time
 
 import rclpy
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy, qos_profile_sensor_data
-from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -219,7 +216,7 @@ def params(args):
     req = GetParameters.Request()
     req.names = [n for n in names if n in ("D", "method", "n_i", "edge.min_contrast", "gains.joint_a1")]
     values = {}
-    for n, v in zip(req.names, call(node, getter, req).values):
+    for n, v in zip(req.names, call(node, getter, req).values, strict=True):
         values[n] = Parameter.from_parameter_msg(type("P", (), {"name": n, "value": v})()).value \
             if False else _value(v)
     sets = []
@@ -235,7 +232,7 @@ def params(args):
     req = GetParameters.Request()
     req.names = [s["name"] for s in sets]
     if req.names:
-        for n, v in zip(req.names, call(node, getter, req).values):
+        for n, v in zip(req.names, call(node, getter, req).values, strict=True):
             after[n] = _value(v)
     node.destroy_node()
     return {"names": names, "values": values, "sets": sets, "after": after}

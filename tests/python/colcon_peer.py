@@ -15,22 +15,20 @@ environment.
 import argparse
 import importlib
 import json
-import math
 import os
 import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-import rclpy  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from rosidl_parser import definition as idl  # noqa: E402
-
-from cell_peer import RELIABLE, JOINTS, camera_info, collect_diagnostics, edge_image  # noqa: E402
+import rclpy
+from cell_peer import JOINTS, RELIABLE, camera_info, collect_diagnostics, edge_image
 
 # The generated type: this import is what the colcon build must make possible.
-from edge_servo.msg import EdgeObservation  # noqa: E402
+from edge_servo.msg import EdgeObservation
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message, serialize_message
+from rosidl_parser import definition as idl
 
 
 def message_class(t):
@@ -41,7 +39,7 @@ def message_class(t):
 def from_plain(cls, value):
     """A message of `cls` from nested dicts and lists (the Rust struct as JSON)."""
     msg = cls()
-    for (name, _), t in zip(cls.get_fields_and_field_types().items(), cls.SLOT_TYPES):
+    for (name, _), t in zip(cls.get_fields_and_field_types().items(), cls.SLOT_TYPES, strict=True):
         v = value[name]
         if isinstance(t, idl.NamespacedType):
             v = from_plain(message_class(t), v)
@@ -53,7 +51,7 @@ def from_plain(cls, value):
 
 def to_plain(msg):
     out = {}
-    for (name, _), t in zip(type(msg).get_fields_and_field_types().items(), type(msg).SLOT_TYPES):
+    for (name, _), t in zip(type(msg).get_fields_and_field_types().items(), type(msg).SLOT_TYPES, strict=True):
         v = getattr(msg, name)
         if isinstance(t, idl.NamespacedType):
             v = to_plain(v)
@@ -102,7 +100,7 @@ def padding(msg):
         raise TypeError(f'no CDR layout for {t}')
 
     def message(m, pos):
-        for (name, _), t in zip(type(m).get_fields_and_field_types().items(), type(m).SLOT_TYPES):
+        for (name, _), t in zip(type(m).get_fields_and_field_types().items(), type(m).SLOT_TYPES, strict=True):
             pos = value(getattr(m, name), t, pos)
         return pos
 
