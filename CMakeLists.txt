@@ -9,7 +9,7 @@
 # The Rust build goes to CARGO_TARGET_DIR when that is set in the environment at configure
 # time, else to the source tree's target/ (where `cargo build` puts it), so the two share one
 # build; -DEDGE_SERVO_CARGO_TARGET_DIR=DIR overrides both. scripts/colcon-build.sh builds a
-# workspace around this repository without a ROS install (README: "The colcon workspace").
+# workspace around this repository without a ROS install (README: "Dropping the nodes into a cell").
 cmake_minimum_required(VERSION 3.16)
 project(edge_servo C CXX)
 

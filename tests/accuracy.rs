@@ -1,5 +1,5 @@
 //! Accuracy of the sensing chain (render -> extract -> work plane) against the true edge of
-//! the shipped layouts, along the reference line. Prints the table of the README with
+//! the shipped layouts, along the reference line. Prints the table of docs/measurements.md with
 //! `cargo test --release --test accuracy -- --nocapture`.
 
 use edge_servo::camera::{nominal_camera_pose, CameraIntrinsics, CameraModel};

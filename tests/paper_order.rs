@@ -1,7 +1,7 @@
 //! The comparison of the paper's figures 7 and 8 on the figure-1-like layout keeps the paper's
 //! order (not its values): explicit tracks closest but runs at the acceleration limit; at every
 //! setting the modified method (3.2) is closer to the edge than 3.1, and 3.1 lags visibly.
-//! The numbers are in the README; `edge_servo sweep --grid paper` regenerates them.
+//! The numbers are in docs/measurements.md; `edge_servo sweep --grid paper` regenerates them.
 
 use edge_servo::cell::source_share_dir;
 use edge_servo::impedance::Method;

@@ -9,7 +9,7 @@
 //! - 2 % loss: the mean edge distance within 1.2 x of `simulate`'s, every node exits 0, the
 //!   commands within the guard's bound.
 //! - 10 % loss: a controlled degradation: every node exits 0, the commands within the guard's
-//!   bound, the motion goes on; the numbers are printed (the README reports them).
+//!   bound, the motion goes on; the numbers are printed (docs/measurements.md reports them).
 //!
 //! It needs root (network namespaces, nftables) and `ip` and `nft` (Debian's iproute2 and
 //! nftables; `scripts/test.sh` installs them when it runs as root, as in CI). Elsewhere it says
@@ -200,7 +200,7 @@ fn launch_split(hosts: &Hosts, domain: u16, name: &str, passes: usize) -> Run {
             .arg(format!("sim_camera={on_camera_host}"))
             .arg("--prefix")
             .arg(format!("edge_extractor={on_camera_host}"))
-            // The images stay on the camera host (see the README: fragmented across the pair
+            // The images stay on the camera host (see docs/measurements.md: fragmented across the pair
             // they double the cell's CPU use).
             .args(["--exclude-topic", "/camera/image_raw"])
             // Discovery over the pair, as between hosts: not the loopback only.

@@ -39,7 +39,7 @@ pub(crate) struct LaunchArgs {
     /// Do not record TOPIC in the bag (repeatable), as `ros2 bag record --exclude-topics`.
     /// With the camera on another host, `--exclude-topic /camera/image_raw` keeps the images
     /// off the network: RustDDS sends each 640 x 480 image as about a thousand small datagrams,
-    /// which doubles the cell's CPU use (see the README).
+    /// which doubles the cell's CPU use (see docs/measurements.md).
     #[arg(long, value_name = "TOPIC")]
     exclude_topic: Vec<String>,
 }
