@@ -127,7 +127,7 @@ impl TrajectoryParams {
 }
 
 /// The state of the trajectory generator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Mode {
     /// Following the edge.
     Tracking,

@@ -5,6 +5,7 @@
 //! ROS_DOMAIN_ID 177..179 on the loopback interface; the sample bag replay through the nodes
 //! (`--clock`) is in tests/sample_bag.rs.
 
+use edge_servo::nodes::sim_camera::SimCameraDiagnostics;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -146,10 +147,11 @@ fn fields_skipped(reader: &BagReader) -> (i64, u64) {
             array.status.into_iter().map(move |s| (stamp, s))
         })
         .filter(|(_, s)| s.name == "sim_camera")
-        .filter_map(|(stamp, s)| {
-            s.value("fields_skipped")
-                .and_then(|v| v.parse().ok())
-                .map(|count| (stamp, count))
+        .map(|(stamp, s)| {
+            let d: SimCameraDiagnostics = s
+                .decode()
+                .unwrap_or_else(|| panic!("not sim_camera's report: {s:?}"));
+            (stamp, d.fields_skipped)
         })
         .collect();
     assert!(!counts.is_empty(), "no sim_camera diagnostics in the bag");

@@ -16,7 +16,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+mod common;
+
 use edge_servo::cell::CellConfig;
+use edge_servo::nodes::impedance_trajectory::ImpedanceTrajectoryDiagnostics;
 use edge_servo::ros::interfaces::type_hash_of;
 use edge_servo::ros::msg::{EdgeObservation, Header, Point, Pose, Quaternion, Time};
 use edge_servo::ros::{msg_text, msgdef, RosMessage};
@@ -164,13 +167,6 @@ impl Drop for NodeProcess {
 fn start_joints(install: &Path) -> String {
     let cell = CellConfig::from_share_dir(share(install)).unwrap();
     serde_json::to_string(&cell.start.as_slice()).unwrap()
-}
-
-fn count(diag: &Value, key: &str) -> u64 {
-    diag["values"][key]
-        .as_str()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0)
 }
 
 fn files_under(dir: &Path) -> Vec<PathBuf> {
@@ -502,8 +498,9 @@ fn installed_impedance_trajectory_takes_edge_observations_from_rclpy() {
         ],
     );
     let diag = &seen["diagnostics"]["impedance_trajectory"];
-    assert!(count(diag, "observations") >= 20, "{seen}\n{}", node.log());
-    assert_eq!(count(diag, "observations_invalid"), 0, "{diag}");
+    let report: ImpedanceTrajectoryDiagnostics = common::typed(diag);
+    assert!(report.node.observations >= 20, "{seen}\n{}", node.log());
+    assert_eq!(report.node.observations_invalid, 0, "{diag}");
     assert!(seen["sensed_paths"].as_u64().unwrap() > 10, "{seen}");
     // The sensed path is the edge the messages carry (x = 0.66 m; the reference is at 0.65 m).
     let xs: Vec<f64> = seen["sensed_x"]

@@ -8,7 +8,14 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
 
+mod common;
+
+use common::typed;
 use edge_servo::cell::{source_share_dir, CellConfig};
+use edge_servo::nodes::edge_extractor::EdgeExtractorDiagnostics;
+use edge_servo::nodes::impedance_trajectory::ImpedanceTrajectoryDiagnostics;
+use edge_servo::nodes::sim_joint_state::SimJointStateDiagnostics;
+use edge_servo::trajectory::Mode;
 use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
@@ -99,13 +106,6 @@ fn diag<'a>(seen: &'a Value, node: &str) -> &'a Value {
     &seen["diagnostics"][node]
 }
 
-fn count(v: &Value, key: &str) -> u64 {
-    v["values"][key]
-        .as_str()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0)
-}
-
 #[test]
 fn rclpy_sees_every_node_its_joint_states_and_diagnostics() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -176,9 +176,11 @@ fn rclpy_feeds_images_and_joint_states_and_echoes_trajectories_and_commands() {
         .iter()
         .all(|v| v.as_f64().is_some_and(f64::is_finite)));
     let extractor = diag(&seen, "edge_extractor");
-    assert!(count(extractor, "observations_valid") > 20, "{extractor}");
+    let ex: EdgeExtractorDiagnostics = typed(extractor);
+    assert!(ex.counters.observations_valid > 20, "{extractor}");
     let trajectory = diag(&seen, "impedance_trajectory");
-    assert!(count(trajectory, "observations") > 20, "{trajectory}");
+    let it: ImpedanceTrajectoryDiagnostics = typed(trajectory);
+    assert!(it.node.observations > 20, "{trajectory}");
 }
 
 #[test]
@@ -310,10 +312,13 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
             ],
         );
         let it = diag(&seen, "impedance_trajectory");
-        let mode = it["values"]["mode"].as_str().unwrap();
-        assert!(mode == "Stopping" || mode == "Stopped", "{it}");
+        let report: ImpedanceTrajectoryDiagnostics = typed(it);
+        assert!(
+            matches!(report.mode, Mode::Stopping | Mode::Stopped),
+            "{it}"
+        );
         assert_eq!(it["level"], 2, "{it}");
-        assert!(count(it, "stops") >= 1, "{it}");
+        assert!(report.generator.stops >= 1, "{it}");
     }
     // Malformed messages are dropped and counted.
     {
@@ -337,12 +342,14 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
             ],
         );
         let ex = diag(&seen, "edge_extractor");
-        assert!(count(ex, "joint_states_dropped") > 50, "{ex}");
-        assert!(count(ex, "observations_invalid") > 10, "{ex}");
-        assert_eq!(count(ex, "observations_valid"), 0, "{ex}");
+        let e: EdgeExtractorDiagnostics = typed(ex);
+        assert!(e.counters.joint_states_dropped > 50, "{ex}");
+        assert!(e.counters.observations_invalid > 10, "{ex}");
+        assert_eq!(e.counters.observations_valid, 0, "{ex}");
         let it = diag(&seen, "impedance_trajectory");
-        assert!(count(it, "joint_states_dropped") > 50, "{it}");
-        assert!(count(it, "observations_invalid") > 10, "{it}");
+        let t: ImpedanceTrajectoryDiagnostics = typed(it);
+        assert!(t.joint_states_dropped > 50, "{it}");
+        assert!(t.node.observations_invalid > 10, "{it}");
     }
 }
 
@@ -427,8 +434,6 @@ fn remaps_namespaces_node_names_and_a_4_ms_cycle() {
     // 4 ms cycles: 250 joint states a second, first to last arrival at the echo.
     let rate = seen["rate_hz"].as_f64().unwrap();
     assert!((200.0..=260.0).contains(&rate), "{rate} Hz");
-    assert_eq!(
-        diag(&seen, "cell1/robot")["values"]["cycle_time_s"],
-        "0.004"
-    );
+    let robot: SimJointStateDiagnostics = typed(diag(&seen, "cell1/robot"));
+    assert_eq!(robot.cycle_time_s, 0.004);
 }

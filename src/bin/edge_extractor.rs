@@ -14,10 +14,10 @@ use edge_servo::cell::CellConfig;
 use edge_servo::config::EdgeExtractorConfig;
 use edge_servo::edge::EdgeExtractor;
 use edge_servo::joint_history::{JointHistoryError, JointStateHistory};
+use edge_servo::nodes::diagnostics::Health;
+use edge_servo::nodes::edge_extractor::{EdgeExtractorDiagnostics, ExtractorCounters};
 use edge_servo::ros::convert::{image_view, intrinsics, pose, seconds, JointOrder};
-use edge_servo::ros::msg::{
-    CameraInfo, DiagnosticStatus, EdgeObservation, Header, Image, JointState, Point,
-};
+use edge_servo::ros::msg::{CameraInfo, EdgeObservation, Header, Image, JointState, Point};
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
 use edge_servo::ros::topics;
@@ -63,7 +63,6 @@ fn run() -> Result<()> {
     let mut waiting: VecDeque<(Image, Instant)> = VecDeque::new();
     let mut n = Counters::default();
     let mut latency = Window::new(1000);
-    let mut next_diag = Instant::now();
     let mut trace = Trace::from_env("edge_extractor");
     let mut last_image: Option<Instant> = None;
 
@@ -191,38 +190,37 @@ fn run() -> Result<()> {
                 let _ = edges.publish(obs);
                 latency.push(arrived.elapsed().as_secs_f64());
             }
-            if Instant::now() >= next_diag {
-                next_diag = Instant::now() + Duration::from_secs(1);
+            if node.report_due() {
                 let silent = last_image.map(|t| t.elapsed());
-                let (level, message) = if silent.is_some_and(|d| d > INPUT_TIMEOUT) {
-                    (
-                        DiagnosticStatus::ERROR,
-                        format!(
-                            "images stopped {:.1} s ago: no edge to publish",
-                            silent.unwrap_or_default().as_secs_f64()
-                        ),
-                    )
-                } else if camera.is_none() {
-                    (
-                        DiagnosticStatus::WARN,
-                        "waiting for camera_info".to_string(),
-                    )
-                } else if n.last_reason.is_empty() {
-                    (DiagnosticStatus::OK, "extracting".to_string())
-                } else {
-                    (DiagnosticStatus::WARN, std::mem::take(&mut n.last_reason))
-                };
-                node.diagnostics(
-                    level,
-                    &message,
-                    &[
-                        ("images", n.images.to_string()),
-                        ("observations_valid", n.valid.to_string()),
-                        ("observations_invalid", n.invalid.to_string()),
-                        ("camera_info_refused", n.bad_camera_info.to_string()),
-                        ("joint_states_dropped", n.bad_joint_states.to_string()),
-                        ("arrival_to_publish_p50_p99_max_us", latency.summary_us()),
+                let health = Health::cascade(
+                    [
+                        silent.filter(|d| *d > INPUT_TIMEOUT).map(|d| {
+                            Health::error(format!(
+                                "images stopped {:.1} s ago: no edge to publish",
+                                d.as_secs_f64()
+                            ))
+                        }),
+                        camera
+                            .is_none()
+                            .then(|| Health::warn("waiting for camera_info")),
+                        (!n.last_reason.is_empty())
+                            .then(|| Health::warn(std::mem::take(&mut n.last_reason))),
                     ],
+                    Health::ok("extracting"),
+                );
+                n.last_reason.clear();
+                node.report(
+                    &health,
+                    &EdgeExtractorDiagnostics {
+                        counters: ExtractorCounters {
+                            images: n.images,
+                            observations_valid: n.valid,
+                            observations_invalid: n.invalid,
+                            camera_info_refused: n.bad_camera_info,
+                            joint_states_dropped: n.bad_joint_states,
+                        },
+                        arrival_to_publish_p50_p99_max_us: latency.percentiles(),
+                    },
                 );
             }
         }

@@ -16,11 +16,12 @@ use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::ImpedanceTrajectoryConfig;
 use edge_servo::edge::EdgePoint;
-use edge_servo::nodes::impedance_trajectory::{Supervision, TrajectoryNode};
-use edge_servo::ros::convert::{path, seconds, JointOrder};
-use edge_servo::ros::msg::{
-    DiagnosticStatus, EdgeObservation, Header, JointState, JointTrajectory, KeyValue, Path,
+use edge_servo::nodes::diagnostics::Health;
+use edge_servo::nodes::impedance_trajectory::{
+    ImpedanceTrajectoryDiagnostics, Supervision, TrajectoryNode,
 };
+use edge_servo::ros::convert::{path, seconds, JointOrder};
+use edge_servo::ros::msg::{EdgeObservation, Header, JointState, JointTrajectory, Path};
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
 use edge_servo::ros::topics;
@@ -68,7 +69,6 @@ fn run() -> Result<()> {
     let mut observed_at: Option<Instant> = None;
     let mut last_joint_state: Option<Instant> = None;
     let mut compute = Window::new(1000);
-    let mut next_diag = Instant::now();
     let mut reported = None;
     let mut trace = Trace::from_env("impedance_trajectory");
 
@@ -149,74 +149,54 @@ fn run() -> Result<()> {
             }
             // A change of mode is reported at once.
             let status = (state.mode(), state.supervision());
-            if Instant::now() < next_diag && reported == Some(status) {
+            if reported != Some(status) {
+                node.report_soon();
+            }
+            if !node.report_due() {
                 continue;
             }
             reported = Some(status);
-            next_diag = Instant::now() + Duration::from_secs(1);
             let mode = state.mode();
-            let since = observed_at.map(|t| t.elapsed().as_secs_f64());
             let silent = last_joint_state.map(|t| t.elapsed());
-            let (level, message) = if !state.started() {
-                (
-                    DiagnosticStatus::WARN,
-                    "waiting for joint states".to_string(),
-                )
-            } else if silent.is_some_and(|d| d > INPUT_TIMEOUT) {
-                (
-                    DiagnosticStatus::ERROR,
-                    format!(
-                        "joint states stopped {:.1} s ago: not planning",
-                        silent.unwrap_or_default().as_secs_f64()
-                    ),
-                )
-            } else if state.supervision() == Supervision::WaitingForRest {
-                (
-                    DiagnosticStatus::ERROR,
-                    format!("the robot left the plan; not planning: {last_reason}"),
-                )
-            } else {
-                match mode {
-                    Mode::Stopping => (
-                        DiagnosticStatus::ERROR,
-                        "edge lost for the whole horizon: stopping along the reference".to_string(),
-                    ),
-                    Mode::Stopped => (
-                        DiagnosticStatus::ERROR,
-                        "stopped: no edge ahead; resuming when an image shows it".to_string(),
-                    ),
-                    Mode::Resuming => (
-                        DiagnosticStatus::WARN,
-                        "resuming along the reference".to_string(),
-                    ),
-                    Mode::Tracking if !last_reason.is_empty() => {
-                        (DiagnosticStatus::WARN, last_reason.clone())
-                    }
-                    Mode::Tracking => (DiagnosticStatus::OK, "tracking".to_string()),
-                }
-            };
+            let health = Health::cascade(
+                [
+                    (!state.started()).then(|| Health::warn("waiting for joint states")),
+                    silent.filter(|d| *d > INPUT_TIMEOUT).map(|d| {
+                        Health::error(format!(
+                            "joint states stopped {:.1} s ago: not planning",
+                            d.as_secs_f64()
+                        ))
+                    }),
+                    (state.supervision() == Supervision::WaitingForRest).then(|| {
+                        Health::error(format!(
+                            "the robot left the plan; not planning: {last_reason}"
+                        ))
+                    }),
+                    (mode == Mode::Stopping).then(|| {
+                        Health::error(
+                            "edge lost for the whole horizon: stopping along the reference",
+                        )
+                    }),
+                    (mode == Mode::Stopped).then(|| {
+                        Health::error("stopped: no edge ahead; resuming when an image shows it")
+                    }),
+                    (mode == Mode::Resuming).then(|| Health::warn("resuming along the reference")),
+                    (!last_reason.is_empty()).then(|| Health::warn(last_reason.clone())),
+                ],
+                Health::ok("tracking"),
+            );
             last_reason.clear();
-            let mut values = DiagnosticStatus::key_values(state.counters());
-            // The generator's counters, but for the two the node counts itself.
-            let mut more = DiagnosticStatus::key_values(state.trajectory_counters());
-            more.retain(|kv| !values.iter().any(|v| v.key == kv.key));
-            values.extend(more);
-            let extra = [
-                ("mode", format!("{mode:?}")),
-                ("supervision", format!("{:?}", state.supervision())),
-                ("method", config.trajectory.filter.method.to_string()),
-                ("joint_states_dropped", bad_joint_states.to_string()),
-                (
-                    "seconds_since_observation",
-                    since.map_or("-".into(), |s| format!("{s:.3}")),
-                ),
-                ("compute_p50_p99_max_us", compute.summary_us()),
-            ];
-            values.extend(extra.into_iter().map(|(key, value)| KeyValue {
-                key: key.into(),
-                value,
-            }));
-            node.diagnostics_values(level, &message, values);
+            let report = ImpedanceTrajectoryDiagnostics {
+                node: *state.counters(),
+                generator: state.trajectory_counters().into(),
+                mode,
+                supervision: state.supervision(),
+                method: config.trajectory.filter.method,
+                joint_states_dropped: bad_joint_states,
+                seconds_since_observation: observed_at.map(|t| t.elapsed().as_secs_f64()),
+                compute_p50_p99_max_us: compute.percentiles(),
+            };
+            node.report(&health, &report);
         }
     });
     drop((edges, joints, trajectories, sensed_paths, desired_paths));

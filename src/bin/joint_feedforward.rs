@@ -18,11 +18,12 @@ use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::JointFeedforwardConfig;
 use edge_servo::kinematics::JointVector;
-use edge_servo::nodes::joint_feedforward::{CommandStage, CyclePhase, Source};
-use edge_servo::ros::convert::{command_message, seconds, JointOrder};
-use edge_servo::ros::msg::{
-    DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory, KeyValue,
+use edge_servo::nodes::diagnostics::Health;
+use edge_servo::nodes::joint_feedforward::{
+    CommandStage, CyclePhase, JointFeedforwardDiagnostics, Source,
 };
+use edge_servo::ros::convert::{command_message, seconds, JointOrder};
+use edge_servo::ros::msg::{Float64MultiArray, JointState, JointTrajectory};
 use edge_servo::ros::node::{reliable_qos, RosNode};
 use edge_servo::ros::timing::PeriodStats;
 use edge_servo::ros::topics;
@@ -103,7 +104,6 @@ fn run() -> Result<()> {
     let (mut bad_states, mut bad_trajectories, mut superseded) = (0u64, 0u64, 0u64);
     let mut last_reason = String::new();
     let mut next_housekeeping = Instant::now();
-    let mut next_diag = Instant::now();
     let mut reported: (Option<Source>, bool, u64) = (None, false, 0);
     // Holds already reported: a hold after this process itself stalled can end at the very
     // next tick (a trajectory from the held position is already waiting), so it is reported
@@ -215,7 +215,8 @@ fn run() -> Result<()> {
             let stale = last_joint_state.is_some_and(|t| t.elapsed() > timeout);
             let now_reported = (stage.last_source(), stale, stage.counters().holds);
             if now_reported != reported {
-                (next_housekeeping, next_diag) = (now, now);
+                next_housekeeping = now;
+                node.report_soon();
             }
             if now < next_housekeeping {
                 continue;
@@ -231,10 +232,9 @@ fn run() -> Result<()> {
                     Err(e) => node.warn(&format!("gains not applied: {e}")),
                 }
             }
-            if now < next_diag {
+            if !node.report_due() {
                 continue;
             }
-            next_diag = now + Duration::from_secs(1);
             reported = now_reported;
             let since_fresh = last_fresh.map_or("no trajectory yet".to_string(), |t| {
                 format!(
@@ -242,88 +242,72 @@ fn run() -> Result<()> {
                     1e3 * t.elapsed().as_secs_f64()
                 )
             });
-            let (level, message) = match (last_joint_state, stage.last_source()) {
-                (None, _) => (
-                    DiagnosticStatus::WARN,
-                    "waiting for joint states".to_string(),
-                ),
-                (Some(t), _) if t.elapsed() > timeout => (
-                    DiagnosticStatus::ERROR,
-                    format!(
-                        "joint states stopped {:.1} s ago: not commanding",
-                        t.elapsed().as_secs_f64()
-                    ),
-                ),
-                (_, None) => (
-                    DiagnosticStatus::WARN,
-                    format!(
-                        "waiting for a trajectory that starts at the robot's position ({})",
-                        if last_reason.is_empty() {
-                            "none yet"
-                        } else {
-                            &last_reason
-                        }
-                    ),
-                ),
-                (_, Some(Source::Stopping)) => (
-                    DiagnosticStatus::ERROR,
-                    format!(
-                        "{since_fresh}: the preview ran out, stopping the arm within its limits"
-                    ),
-                ),
-                (_, Some(Source::Stopped)) => (
-                    DiagnosticStatus::ERROR,
-                    format!("{since_fresh}: stopped at rest"),
-                ),
-                (_, Some(Source::Holding)) => (
-                    DiagnosticStatus::ERROR,
-                    format!(
-                        "holding the robot's last command ({} cycles unanswered since the last \
-                         report), until a trajectory from there arrives",
-                        stage.counters().missed - missed_reported
-                    ),
-                ),
-                _ if stage.counters().holds > holds_reported => (
-                    DiagnosticStatus::ERROR,
-                    format!(
-                        "held the robot's last command ({} cycles unanswered since the last \
-                         report: this node did not run), then took a trajectory from there",
-                        stage.counters().missed - missed_reported
-                    ),
-                ),
-                (_, Some(Source::Bridged)) => (
-                    DiagnosticStatus::WARN,
-                    format!("{since_fresh}: bridging from the preview"),
-                ),
-                (_, Some(Source::Fresh)) if !last_reason.is_empty() => {
-                    (DiagnosticStatus::WARN, std::mem::take(&mut last_reason))
-                }
-                (_, Some(Source::Fresh)) => (DiagnosticStatus::OK, "commanding".to_string()),
-            };
+            let unanswered = stage.counters().missed - missed_reported;
+            let source = stage.last_source();
+            let health = Health::cascade(
+                [
+                    last_joint_state
+                        .is_none()
+                        .then(|| Health::warn("waiting for joint states")),
+                    last_joint_state
+                        .map(|t| t.elapsed())
+                        .filter(|d| *d > timeout)
+                        .map(|d| {
+                            Health::error(format!(
+                                "joint states stopped {:.1} s ago: not commanding",
+                                d.as_secs_f64()
+                            ))
+                        }),
+                    source.is_none().then(|| {
+                        Health::warn(format!(
+                            "waiting for a trajectory that starts at the robot's position ({})",
+                            if last_reason.is_empty() {
+                                "none yet"
+                            } else {
+                                &last_reason
+                            }
+                        ))
+                    }),
+                    (source == Some(Source::Stopping)).then(|| {
+                        Health::error(format!(
+                            "{since_fresh}: the preview ran out, stopping the arm within its limits"
+                        ))
+                    }),
+                    (source == Some(Source::Stopped))
+                        .then(|| Health::error(format!("{since_fresh}: stopped at rest"))),
+                    (source == Some(Source::Holding)).then(|| {
+                        Health::error(format!(
+                            "holding the robot's last command ({unanswered} cycles unanswered \
+                             since the last report), until a trajectory from there arrives"
+                        ))
+                    }),
+                    (stage.counters().holds > holds_reported).then(|| {
+                        Health::error(format!(
+                            "held the robot's last command ({unanswered} cycles unanswered since \
+                             the last report: this node did not run), then took a trajectory \
+                             from there"
+                        ))
+                    }),
+                    (source == Some(Source::Bridged))
+                        .then(|| Health::warn(format!("{since_fresh}: bridging from the preview"))),
+                    (!last_reason.is_empty()).then(|| Health::warn(last_reason.clone())),
+                ],
+                Health::ok("commanding"),
+            );
             last_reason.clear();
             holds_reported = stage.counters().holds;
             missed_reported = stage.counters().missed;
-            let mut values = DiagnosticStatus::key_values(stage.counters());
-            let extra = [
-                ("trajectories_dropped", bad_trajectories.to_string()),
-                ("joint_states_dropped", bad_states.to_string()),
-                ("ticks_superseded", superseded.to_string()),
-                ("ticks_past", ticks_past.to_string()),
-                ("n_d", config.gains.n_d.to_string()),
-                (
-                    "guard_bound_radps2",
-                    format!("{:?}", stage.guard_bound_acceleration().as_slice()),
-                ),
-                (
-                    "command_period_deviation_p50_p99_max_us",
-                    out.period.deviation.summary_us(),
-                ),
-            ];
-            values.extend(extra.into_iter().map(|(key, value)| KeyValue {
-                key: key.into(),
-                value,
-            }));
-            node.diagnostics_values(level, &message, values);
+            let report = JointFeedforwardDiagnostics {
+                counters: *stage.counters(),
+                trajectories_dropped: bad_trajectories,
+                joint_states_dropped: bad_states,
+                ticks_superseded: superseded,
+                ticks_past,
+                n_d: config.gains.n_d,
+                guard_bound_radps2: stage.guard_bound_acceleration().into(),
+                command_period_deviation_p50_p99_max_us: out.period.deviation.percentiles(),
+            };
+            node.report(&health, &report);
         }
     });
     drop(out);

@@ -13,9 +13,11 @@ use edge_servo::cell::CellConfig;
 use edge_servo::config::{resolve, SimCameraConfig};
 use edge_servo::joint_history::JointStateHistory;
 use edge_servo::layout::Layout;
+use edge_servo::nodes::diagnostics::Health;
+use edge_servo::nodes::sim_camera::SimCameraDiagnostics;
 use edge_servo::render::Renderer;
 use edge_servo::ros::convert::{camera_info, seconds, time, JointOrder};
-use edge_servo::ros::msg::{CameraInfo, DiagnosticStatus, Header, Image, JointState};
+use edge_servo::ros::msg::{CameraInfo, Header, Image, JointState};
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::topics;
 
@@ -57,7 +59,6 @@ fn run() -> Result<()> {
     // Joint states had come, then stopped: the camera cannot expose (an ERROR).
     let mut starved = false;
     let mut render_time = edge_servo::ros::timing::Window::new(500);
-    let mut next_diag = Instant::now();
     while node.running() {
         node.poll_clock();
         while let Ok(Some((msg, _))) = joints.take() {
@@ -133,31 +134,24 @@ fn run() -> Result<()> {
             starved = history.newest().is_some();
             next_exposure = Some(next);
         }
-        let wall = Instant::now();
-        if wall >= next_diag {
-            next_diag = wall + Duration::from_secs(1);
-            let level = if starved {
-                DiagnosticStatus::ERROR
-            } else if last_problem.is_empty() {
-                DiagnosticStatus::OK
-            } else {
-                DiagnosticStatus::WARN
-            };
-            starved = false;
-            let message = if last_problem.is_empty() {
-                "streaming".to_string()
-            } else {
-                std::mem::take(&mut last_problem)
-            };
-            node.diagnostics(
-                level,
-                &message,
-                &[
-                    ("images", published.to_string()),
-                    ("fields_skipped", skipped.to_string()),
-                    ("joint_states_dropped", bad_states.to_string()),
-                    ("render_p50_p99_max_us", render_time.summary_us()),
+        if node.report_due() {
+            let health = Health::cascade(
+                [
+                    starved.then(|| Health::error(last_problem.clone())),
+                    (!last_problem.is_empty()).then(|| Health::warn(last_problem.clone())),
                 ],
+                Health::ok("streaming"),
+            );
+            starved = false;
+            last_problem.clear();
+            node.report(
+                &health,
+                &SimCameraDiagnostics {
+                    images: published,
+                    fields_skipped: skipped,
+                    joint_states_dropped: bad_states,
+                    render_p50_p99_max_us: render_time.percentiles(),
+                },
             );
         }
         std::thread::sleep(Duration::from_micros(500));

@@ -13,9 +13,11 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::SimJointStateConfig;
+use edge_servo::nodes::diagnostics::Health;
+use edge_servo::nodes::sim_joint_state::SimJointStateDiagnostics;
 use edge_servo::robot::SimulatedRobot;
 use edge_servo::ros::convert::{time, JointOrder};
-use edge_servo::ros::msg::{Clock, DiagnosticStatus, Float64MultiArray, JointState};
+use edge_servo::ros::msg::{Clock, Float64MultiArray, JointState};
 use edge_servo::ros::node::{sensor_qos_depth, RosNode};
 use edge_servo::ros::timing::{sleep_until, PeriodStats, Window};
 use edge_servo::ros::topics;
@@ -72,7 +74,6 @@ fn run() -> Result<()> {
     // The wall time of cycle 0; it moves on by the time the world paused.
     let mut origin = Instant::now();
     let t_start = node.now();
-    let mut next_diag = origin;
     let mut k: u64 = 0;
     let (mut pauses, mut paused) = (0u64, 0.0f64);
     // From publishing a joint state to the command that answers it being sent [s] (both on this
@@ -145,50 +146,41 @@ fn run() -> Result<()> {
         state = robot.step(&command);
         k += 1;
 
-        let now = Instant::now();
-        if now >= next_diag {
-            next_diag = now + Duration::from_secs(1);
+        if node.report_due() {
             let c = robot.counters();
-            let (level, message) = if rejected > 0 && !last_error.is_empty() {
-                (
-                    DiagnosticStatus::WARN,
-                    format!("dropped malformed commands: {last_error}"),
-                )
-            } else if received > 0 && since_command > 10 {
-                (
-                    DiagnosticStatus::ERROR,
-                    format!(
-                        "no command for {since_command} cycles, holding the last one (a real \
-                         controller would stop with a fault)"
-                    ),
-                )
-            } else {
-                (DiagnosticStatus::OK, "running".to_string())
-            };
-            node.diagnostics(
-                level,
-                &message,
-                &[
-                    ("cycles", k.to_string()),
-                    ("cycle_time_s", period.to_string()),
-                    ("commands_received", received.to_string()),
-                    ("commands_rejected", rejected.to_string()),
-                    ("cycles_commanded", commanded.to_string()),
-                    ("cycles_without_command", missed.to_string()),
-                    (
-                        "cycles_without_command_catching_up",
-                        missed_catching_up.to_string(),
-                    ),
-                    ("late_answers", late_answers.to_string()),
-                    ("answer_latency_p50_p99_max_us", answer_latency.summary_us()),
-                    ("world_pauses", pauses.to_string()),
-                    ("world_paused_s", format!("{paused:.3}")),
-                    ("wake_deviation_p50_p99_max_us", wake.deviation.summary_us()),
-                    ("wake_lateness_p50_p99_max_us", lateness.summary_us()),
-                    ("accel_saturation_steps", format!("{:?}", c.acceleration)),
-                    ("velocity_saturation_steps", format!("{:?}", c.velocity)),
-                    ("position_limit_steps", format!("{:?}", c.position)),
+            let health = Health::cascade(
+                [
+                    (rejected > 0 && !last_error.is_empty())
+                        .then(|| Health::warn(format!("dropped malformed commands: {last_error}"))),
+                    (received > 0 && since_command > 10).then(|| {
+                        Health::error(format!(
+                            "no command for {since_command} cycles, holding the last one (a real \
+                             controller would stop with a fault)"
+                        ))
+                    }),
                 ],
+                Health::ok("running"),
+            );
+            node.report(
+                &health,
+                &SimJointStateDiagnostics {
+                    cycles: k,
+                    cycle_time_s: period,
+                    commands_received: received,
+                    commands_rejected: rejected,
+                    cycles_commanded: commanded,
+                    cycles_without_command: missed,
+                    cycles_without_command_catching_up: missed_catching_up,
+                    late_answers,
+                    answer_latency_p50_p99_max_us: answer_latency.percentiles(),
+                    world_pauses: pauses,
+                    world_paused_s: (paused * 1e3).round() / 1e3,
+                    wake_deviation_p50_p99_max_us: wake.deviation.percentiles(),
+                    wake_lateness_p50_p99_max_us: lateness.percentiles(),
+                    accel_saturation_steps: c.acceleration,
+                    velocity_saturation_steps: c.velocity,
+                    position_limit_steps: c.position,
+                },
             );
             last_error.clear();
         }

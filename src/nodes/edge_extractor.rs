@@ -60,6 +60,15 @@ pub struct ExtractorCounters {
     pub joint_states_dropped: u64,
 }
 
+/// What `edge_extractor` reports once a second.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct EdgeExtractorDiagnostics {
+    #[serde(flatten)]
+    pub counters: ExtractorCounters,
+    /// From an image's arrival to its observation leaving.
+    pub arrival_to_publish_p50_p99_max_us: super::diagnostics::Percentiles,
+}
+
 struct Waiting {
     exposure: f64,
     frame_id: String,

@@ -73,6 +73,54 @@ impl SupervisionParams {
     }
 }
 
+/// What `impedance_trajectory` reports once a second: the node's counters, the generator's
+/// (but its `cycles` and `observations`, which the node counts itself), and its state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImpedanceTrajectoryDiagnostics {
+    #[serde(flatten)]
+    pub node: TrajectoryNodeCounters,
+    #[serde(flatten)]
+    pub generator: GeneratorCounters,
+    pub mode: crate::trajectory::Mode,
+    pub supervision: Supervision,
+    pub method: crate::impedance::Method,
+    /// Malformed joint states, dropped.
+    pub joint_states_dropped: u64,
+    /// Since the newest observation arrived [s] (`-` before the first).
+    #[serde(with = "super::diagnostics::seconds_or_dash")]
+    pub seconds_since_observation: Option<f64>,
+    /// Planning one cycle.
+    pub compute_p50_p99_max_us: super::diagnostics::Percentiles,
+}
+
+/// The generator's [`TrajectoryCounters`] but the two the node counts itself.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GeneratorCounters {
+    pub accel_limit_hits: u64,
+    pub accel_limited_cycles: u64,
+    pub unseen_steps: u64,
+    pub ik_failures: u64,
+    pub stops: u64,
+    pub resumes: u64,
+    pub cycles_skipped: u64,
+    pub resyncs: u64,
+}
+
+impl From<&TrajectoryCounters> for GeneratorCounters {
+    fn from(g: &TrajectoryCounters) -> Self {
+        GeneratorCounters {
+            accel_limit_hits: g.accel_limit_hits,
+            accel_limited_cycles: g.accel_limited_cycles,
+            unseen_steps: g.unseen_steps,
+            ik_failures: g.ik_failures,
+            stops: g.stops,
+            resumes: g.resumes,
+            cycles_skipped: g.cycles_skipped,
+            resyncs: g.resyncs,
+        }
+    }
+}
+
 /// The node's state beyond the generator's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Supervision {

@@ -197,6 +197,27 @@ pub struct Answer {
     pub missed: u64,
 }
 
+/// What `joint_feedforward` reports once a second: the stage's counters and the node's own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointFeedforwardDiagnostics {
+    #[serde(flatten)]
+    pub counters: CommandCounters,
+    /// Malformed trajectories and joint states, dropped.
+    pub trajectories_dropped: u64,
+    pub joint_states_dropped: u64,
+    /// Ticks whose answer was still pending when the next tick came (answered the new one).
+    pub ticks_superseded: u64,
+    /// Joint states that waited behind a newer one while the node did not run (only the newest
+    /// of them is answered).
+    #[serde(default)]
+    pub ticks_past: u64,
+    pub n_d: usize,
+    /// The guard's bound B_j per joint [rad/s^2].
+    pub guard_bound_radps2: [f64; 6],
+    /// Of the period between commands from the cycle time.
+    pub command_period_deviation_p50_p99_max_us: super::diagnostics::Percentiles,
+}
+
 /// What the stage did so far, for `/diagnostics` (every count in cycles unless named).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CommandCounters {

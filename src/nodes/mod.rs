@@ -1,7 +1,8 @@
 //! The nodes' behaviour as plain state machines: messages and times in, what to publish out.
 //! They know no middleware and read no clock (times are the cell's, from the messages' stamps,
 //! or come in as arguments), so the node binaries only wire them to DDS, and
-//! `edge_servo simulate` drives the very same code.
+//! `edge_servo simulate` drives the very same code. Each node's report on `/diagnostics` is one
+//! typed struct in its module ([`diagnostics`] has what they share).
 
 /// The nodes of the cell, in start order (node name = binary name).
 pub const NODES: [&str; 5] = [
@@ -12,6 +13,9 @@ pub const NODES: [&str; 5] = [
     "joint_feedforward",
 ];
 
+pub mod diagnostics;
 pub mod edge_extractor;
 pub mod impedance_trajectory;
 pub mod joint_feedforward;
+pub mod sim_camera;
+pub mod sim_joint_state;

@@ -92,6 +92,9 @@ pub struct RosNode<C: NodeConfig> {
     clock_sub: Option<Subscription<Clock>>,
     logger: NodeLoggingHandle,
     diagnostics: Option<Publisher<DiagnosticArray>>,
+    /// When the next report on `/diagnostics` is due (once a second, or at once after
+    /// [`Self::report_soon`]).
+    next_report: std::time::Instant,
     dds: Arc<DdsWatch>,
 }
 
@@ -455,6 +458,7 @@ impl<C: NodeConfig> RosNode<C> {
             clock_sub: None,
             logger,
             diagnostics: None,
+            next_report: std::time::Instant::now(),
             dds: Arc::new(DdsWatch::current()),
         };
         if this.dds.threads().len() < 2 {
@@ -630,25 +634,8 @@ impl<C: NodeConfig> RosNode<C> {
         self.log(LogLevel::Error, msg);
     }
 
-    /// Publishes one status on `/diagnostics`: the node's name, a level
-    /// ([`DiagnosticStatus::OK`] ...), a message and its counters.
-    pub fn diagnostics(&self, level: u8, message: &str, values: &[(&str, String)]) {
-        self.diagnostics_values(
-            level,
-            message,
-            values
-                .iter()
-                .map(|(k, v)| KeyValue {
-                    key: (*k).into(),
-                    value: v.clone(),
-                })
-                .collect(),
-        );
-    }
-
-    /// As [`Self::diagnostics`], with the values already as key/value pairs (for example
-    /// [`DiagnosticStatus::key_values`] of a node's counters).
-    pub fn diagnostics_values(&self, level: u8, message: &str, values: Vec<KeyValue>) {
+    /// Publishes one status on `/diagnostics`: the node's name, a level, a message, values.
+    fn publish_status(&self, level: u8, message: &str, values: Vec<KeyValue>) {
         let Some(publisher) = &self.diagnostics else {
             return;
         };
@@ -666,6 +653,33 @@ impl<C: NodeConfig> RosNode<C> {
             },
             status: vec![status],
         });
+    }
+
+    /// Whether a report on `/diagnostics` is due: once a second, and at once after
+    /// [`Self::report_soon`].
+    pub fn report_due(&self) -> bool {
+        std::time::Instant::now() >= self.next_report
+    }
+
+    /// The next [`Self::report_due`] is now (something changed that must not wait).
+    pub fn report_soon(&mut self) {
+        self.next_report = std::time::Instant::now();
+    }
+
+    /// Publishes the node's status: its health and its typed values (one serde struct per
+    /// node, `crate::nodes::*Diagnostics`, as key/value pairs). The next report is then due a
+    /// second later.
+    pub fn report<T: serde::Serialize>(
+        &mut self,
+        health: &crate::nodes::diagnostics::Health,
+        values: &T,
+    ) {
+        self.next_report = std::time::Instant::now() + std::time::Duration::from_secs(1);
+        self.publish_status(
+            health.level.byte(),
+            &health.message,
+            DiagnosticStatus::key_values(values),
+        );
     }
 
     /// Leaves the ROS graph cleanly: endpoints, node, spinner, then the participant, with a short

@@ -65,28 +65,14 @@ impl Window {
         Some(sorted[rank.clamp(1, sorted.len()) - 1])
     }
 
-    /// `p50 / p99 / max` in microseconds for a window of seconds, for diagnostics.
-    pub fn summary_us(&self) -> String {
-        match (self.percentile(50.0), self.percentile(99.0), self.max()) {
-            (Some(a), Some(b), Some(c)) => {
-                format!("{:.0} / {:.0} / {:.0}", a * 1e6, b * 1e6, c * 1e6)
-            }
-            _ => "-".into(),
-        }
-    }
-
-    /// [p50, p99, max] in seconds from what [`Self::summary_us`] wrote; `None` for an empty
-    /// window (`-`) or anything else.
-    pub fn parse_summary_us(summary: &str) -> Option<[f64; 3]> {
-        let us: Vec<f64> = summary
-            .split('/')
-            .map(|v| v.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .ok()?;
-        let [p50, p99, max] = us[..] else {
-            return None;
-        };
-        Some([p50 * 1e-6, p99 * 1e-6, max * 1e-6])
+    /// p50, p99 and max of a window of seconds, as `/diagnostics` reports them.
+    pub fn percentiles(&self) -> crate::nodes::diagnostics::Percentiles {
+        crate::nodes::diagnostics::Percentiles(
+            match (self.percentile(50.0), self.percentile(99.0), self.max()) {
+                (Some(a), Some(b), Some(c)) => Some([a, b, c]),
+                _ => None,
+            },
+        )
     }
 }
 
@@ -141,18 +127,13 @@ mod tests {
     }
 
     #[test]
-    fn summaries_read_back() {
+    fn the_percentiles_as_diagnostics_report_them() {
         let mut w = Window::new(10);
         for s in [0.001, 0.002, 0.040] {
             w.push(s);
         }
-        let summary = w.summary_us();
-        assert_eq!(summary, "2000 / 40000 / 40000");
-        assert_eq!(
-            Window::parse_summary_us(&summary),
-            Some([0.002, 0.040, 0.040])
-        );
-        assert_eq!(Window::parse_summary_us(&Window::new(4).summary_us()), None);
-        assert_eq!(Window::parse_summary_us("1 / 2"), None);
+        assert_eq!(w.percentiles().0, Some([0.002, 0.040, 0.040]));
+        assert_eq!(w.percentiles().text(), "2000 / 40000 / 40000");
+        assert_eq!(Window::new(4).percentiles().0, None);
     }
 }

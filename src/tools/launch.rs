@@ -19,13 +19,14 @@ use crate::faults::FaultPlan;
 use crate::kinematics::JointVector;
 use crate::layout::Layout;
 use crate::metrics::{self, CycleSample, Metrics, MetricsOptions};
-use crate::nodes::joint_feedforward::CommandCounters;
+use crate::nodes::impedance_trajectory::ImpedanceTrajectoryDiagnostics;
+use crate::nodes::joint_feedforward::{CommandCounters, JointFeedforwardDiagnostics};
+use crate::nodes::sim_joint_state::SimJointStateDiagnostics;
 use crate::ros::convert::{seconds, JointOrder};
 use crate::ros::msg::{
     DiagnosticArray, DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory,
     Path as PathMsg,
 };
-use crate::ros::timing::Window;
 use crate::ros::topics::{self, CELL_TOPICS};
 use crate::tools::record::Recorder;
 use crate::trajectory::TrajectoryParams;
@@ -425,14 +426,16 @@ pub fn metrics_from_bag(
                 let msg: DiagnosticArray = m.decode()?;
                 for s in &msg.status {
                     if s.name.ends_with("impedance_trajectory") {
-                        if let Some(v) = s.value("accel_limit_hits") {
-                            hits = v.parse().unwrap_or(hits);
+                        if let Some(d) = s.decode::<ImpedanceTrajectoryDiagnostics>() {
+                            hits = d.generator.accel_limit_hits;
+                            report.trajectory = Some(TrajectoryReport::from(&d));
                         }
-                        report.trajectory = s.decode().or(report.trajectory);
                     } else if s.name.ends_with("sim_joint_state") {
                         report.robot = RobotReport::from_status(s).or(report.robot);
                     } else if s.name.ends_with("joint_feedforward") {
-                        report.command = s.decode().or(report.command);
+                        if let Some(d) = s.decode::<JointFeedforwardDiagnostics>() {
+                            report.command = Some(d.counters);
+                        }
                     }
                 }
             }
@@ -534,6 +537,18 @@ pub struct TrajectoryReport {
     pub cycles_without_joint_state: u64,
 }
 
+impl From<&ImpedanceTrajectoryDiagnostics> for TrajectoryReport {
+    fn from(d: &ImpedanceTrajectoryDiagnostics) -> Self {
+        TrajectoryReport {
+            stops: d.generator.stops,
+            resumes: d.generator.resumes,
+            resyncs: d.generator.resyncs,
+            divergences: d.node.divergences,
+            cycles_without_joint_state: d.node.cycles_without_joint_state,
+        }
+    }
+}
+
 /// How the simulated robot fared, from the last `sim_joint_state` diagnostics of a run: the
 /// cycles in which it had to hold its last command because no new one came in time (the chain
 /// joint state, trajectory, command missed the cycle), and how late it woke for its own cycles.
@@ -558,20 +573,20 @@ impl RobotReport {
     /// From one `sim_joint_state` status; `None` if it lacks the values (another node, an
     /// older version).
     pub fn from_status(status: &DiagnosticStatus) -> Option<Self> {
-        let count = |key: &str| status.value(key)?.parse::<u64>().ok();
-        let [_, p99, max] =
-            Window::parse_summary_us(status.value("wake_lateness_p50_p99_max_us")?)?;
+        Self::from_diagnostics(&status.decode::<SimJointStateDiagnostics>()?)
+    }
+
+    /// From the robot's typed report; `None` before it woke for a cycle.
+    pub fn from_diagnostics(d: &SimJointStateDiagnostics) -> Option<Self> {
+        let [_, p99, max] = d.wake_lateness_p50_p99_max_us.0?;
         Some(RobotReport {
-            cycles_commanded: count("cycles_commanded")?,
-            cycles_without_command: count("cycles_without_command")?,
-            cycles_without_command_catching_up: count("cycles_without_command_catching_up")?,
+            cycles_commanded: d.cycles_commanded,
+            cycles_without_command: d.cycles_without_command,
+            cycles_without_command_catching_up: d.cycles_without_command_catching_up,
             wake_late_p99_s: p99,
             wake_late_max_s: max,
-            world_pauses: count("world_pauses").unwrap_or(0),
-            world_paused_s: status
-                .value("world_paused_s")
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.0),
+            world_pauses: d.world_pauses,
+            world_paused_s: d.world_paused_s,
         })
     }
 

@@ -65,3 +65,25 @@ pub fn python_readers_agree(bag: &Path) {
         }
     }
 }
+
+/// A node's `/diagnostics` status as a peer printed it (`{"level", "message", "values": {key:
+/// text}}`), decoded into the node's typed report (`edge_servo::nodes::*Diagnostics`), the
+/// struct the node itself serialised: a renamed or missing value fails here, not as a zero.
+pub fn typed<T: serde::de::DeserializeOwned>(status: &Value) -> T {
+    use edge_servo::ros::msg::{DiagnosticStatus, KeyValue};
+    let values = status["values"]
+        .as_object()
+        .unwrap_or_else(|| panic!("no values in the status {status}"))
+        .iter()
+        .map(|(key, v)| KeyValue {
+            key: key.clone(),
+            value: v.as_str().map_or_else(|| v.to_string(), str::to_owned),
+        })
+        .collect();
+    let s = DiagnosticStatus {
+        values,
+        ..Default::default()
+    };
+    s.decode()
+        .unwrap_or_else(|| panic!("{status} is not a {}", std::any::type_name::<T>()))
+}
