@@ -2,21 +2,24 @@
 //! robot and camera over DDS without losing a message, a recorder killed with SIGKILL and its
 //! bag repaired, and bags written by `rosbags` (another tool) played into rclpy, byte for byte.
 //!
-//! ROS_DOMAIN_ID 177..179 on the loopback interface; the sample bag replay through the nodes
+//! ROS_DOMAIN_IDs `common::domains::BAG_CLI` on the loopback interface; the sample bag replay through the nodes
 //! (`--clock`) is in tests/sample_bag.rs.
 
-use edge_servo::nodes::sim_camera::SimCameraDiagnostics;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use edge_servo::bag::{BagReader, METADATA_FILE};
+use edge_servo::nodes::sim_camera::SimCameraDiagnostics;
 use edge_servo::ros::msg::{DiagnosticArray, Image, JointState};
 use serde_json::Value;
 
 mod common;
+
+use common::domains::BAG_CLI;
+use common::process::Running;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// The tests on DDS run one at a time: two cameras and two recorders at 14 MiB/s each on a
@@ -46,52 +49,6 @@ fn python(domain: u16, script: &str) -> Command {
     let mut c = on_domain(Command::new(format!("{ROOT}/scripts/venv-python")), domain);
     c.arg(format!("{ROOT}/tests/python/{script}"));
     c
-}
-
-/// A child stopped with SIGINT when dropped (killed if it does not exit within 5 s).
-struct Running(Option<Child>);
-
-impl Running {
-    fn spawn(c: &mut Command) -> Self {
-        Running(Some(
-            c.stdout(Stdio::piped())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap(),
-        ))
-    }
-
-    fn signal(&self, signal: libc::c_int) {
-        if let Some(child) = &self.0 {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(child.id() as libc::pid_t, signal) };
-        }
-    }
-
-    /// Sends `signal` and waits for the exit; the output.
-    fn stop_with(&mut self, signal: libc::c_int) -> Output {
-        self.signal(signal);
-        let child = self.0.take().expect("running");
-        let pid = child.id();
-        let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while !waiter.is_finished() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if !waiter.is_finished() {
-            // SAFETY: as above.
-            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
-        }
-        waiter.join().unwrap()
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        if self.0.is_some() {
-            self.stop_with(libc::SIGINT);
-        }
-    }
 }
 
 fn text(b: &[u8]) -> String {
@@ -161,8 +118,8 @@ fn fields_skipped(reader: &BagReader) -> (i64, u64) {
 /// The simulated robot and camera, publishing for a second already.
 fn robot_and_camera(domain: u16) -> [Running; 2] {
     let cell = [
-        Running::spawn(&mut command("sim_joint_state", domain)),
-        Running::spawn(&mut command("sim_camera", domain)),
+        Running::captured(&mut command("sim_joint_state", domain)),
+        Running::captured(&mut command("sim_camera", domain)),
     ];
     std::thread::sleep(Duration::from_secs(1));
     cell
@@ -171,11 +128,11 @@ fn robot_and_camera(domain: u16) -> [Running; 2] {
 #[test]
 fn record_keeps_up_with_images_and_joint_states_and_closes_the_bag_on_sigint() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 177;
+    let domain = BAG_CLI[0];
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("recorded");
     let _cell = robot_and_camera(domain);
-    let mut record = Running::spawn(
+    let mut record = Running::captured(
         command("edge_servo", domain)
             .arg("record")
             .arg("--out")
@@ -239,11 +196,11 @@ fn record_keeps_up_with_images_and_joint_states_and_closes_the_bag_on_sigint() {
 #[test]
 fn a_killed_recorder_leaves_a_bag_that_reads_to_its_last_chunk_and_repairs() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 178;
+    let domain = BAG_CLI[1];
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("killed");
     let _cell = robot_and_camera(domain);
-    let mut record = Running::spawn(
+    let mut record = Running::captured(
         command("edge_servo", domain)
             .args(["record", "/joint_states", "/camera/image_raw", "--out"])
             .arg(&bag),
@@ -398,7 +355,7 @@ fn same_messages(received: &[Vec<u8>], recorded: &[Vec<u8>], topic: &str) {
 #[test]
 fn bags_written_by_rosbags_play_into_rclpy_unchanged() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 179;
+    let domain = BAG_CLI[2];
     let all = [
         "/joint_states:sensor_msgs/msg/JointState",
         "/camera/image_raw:sensor_msgs/msg/Image",

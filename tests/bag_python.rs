@@ -5,9 +5,10 @@
 //! installed Jazzy packages and the Jazzy type hash generator. The Python side is
 //! `tests/python/bag_check.py`.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::Path as FsPath;
-use std::process::Command;
 
 use edge_servo::bag::{
     BagReader, BagWriter, BagWriterOptions, ChunkCompression, Durability, History, QosProfile,
@@ -21,14 +22,7 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// Runs `scripts/venv-python` with `args`; its stdout, or a panic with all of its output.
 fn python(args: &[&str]) -> String {
-    let out = Command::new(format!("{ROOT}/scripts/venv-python"))
-        .args(args)
-        .output()
-        .expect("scripts/venv-python runs (run scripts/setup-python.sh first)");
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{args:?} failed:\n{stdout}\n{stderr}");
-    stdout
+    common::python::venv_output(None, args)
 }
 
 fn check_script() -> String {

@@ -8,7 +8,7 @@
 //! The install is `$EDGE_SERVO_COLCON_INSTALL`, else `<repo>/target/colcon_ws/install` (the
 //! script's default); without one every test fails and says how to make it.
 //! `EDGE_SERVO_SKIP_COLCON=1` skips them explicitly (CI never sets it). Tests on DDS use
-//! ROS_DOMAIN_ID 190..199 on the loopback interface, one at a time.
+//! ROS_DOMAIN_IDs `common::domains::COLCON` on the loopback interface, one at a time.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -17,6 +17,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 mod common;
+
+use common::domains::COLCON;
 
 use edge_servo::cell::CellConfig;
 use edge_servo::nodes::impedance_trajectory::ImpedanceTrajectoryDiagnostics;
@@ -358,7 +360,7 @@ fn rust_struct_and_generated_python_type_agree_byte_for_byte() {
         let json = serde_json::to_string(&sample).unwrap();
         let seen = python(
             &install,
-            190,
+            COLCON[0],
             "colcon_peer.py",
             &["cdr", &json, &hex(&ours)],
         );
@@ -406,7 +408,7 @@ fn unhex(s: &str) -> Vec<u8> {
 fn ros2_run_edge_extractor_from_the_install_and_echo_its_edges_with_rclpy() {
     let Some(install) = install() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 191;
+    let domain = COLCON[1];
     let node = NodeProcess::ros2_run(&install, domain, "edge_extractor", &[]);
     let exe = prefix(&install).join("lib/edge_servo/edge_extractor");
     node.wait_for(&format!("ros2_run: {}", exe.display()));
@@ -479,7 +481,7 @@ fn ros2_run_edge_extractor_from_the_install_and_echo_its_edges_with_rclpy() {
 fn installed_impedance_trajectory_takes_edge_observations_from_rclpy() {
     let Some(install) = install() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 192;
+    let domain = COLCON[2];
     let node = NodeProcess::ros2_run(&install, domain, "impedance_trajectory", &[]);
     node.wait_for("started (");
     let joints = start_joints(&install);
@@ -523,7 +525,7 @@ fn installed_impedance_trajectory_takes_edge_observations_from_rclpy() {
 fn the_launch_file_starts_the_cell_from_the_install() {
     let Some(install) = install() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 193;
+    let domain = COLCON[3];
     let share = share(&install);
     let launch_file = share.join("launch/edge_servo.launch.py");
     let tmp = tempfile::tempdir().unwrap();

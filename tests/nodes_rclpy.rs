@@ -4,12 +4,13 @@
 //! Every test has its own ROS_DOMAIN_ID and stays on the loopback interface; they run one at a
 //! time so that timing on a 2-core machine stays sane.
 
-use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
 
 mod common;
 
+use common::cell::Cell;
+use common::domains::NODES_RCLPY;
 use common::typed;
 use edge_servo::cell::{source_share_dir, CellConfig};
 use edge_servo::nodes::edge_extractor::EdgeExtractorDiagnostics;
@@ -18,83 +19,11 @@ use edge_servo::nodes::sim_joint_state::SimJointStateDiagnostics;
 use edge_servo::trajectory::Mode;
 use serde_json::Value;
 
-const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn binary(node: &str) -> &'static str {
-    match node {
-        "sim_joint_state" => env!("CARGO_BIN_EXE_sim_joint_state"),
-        "sim_camera" => env!("CARGO_BIN_EXE_sim_camera"),
-        "edge_extractor" => env!("CARGO_BIN_EXE_edge_extractor"),
-        "impedance_trajectory" => env!("CARGO_BIN_EXE_impedance_trajectory"),
-        "joint_feedforward" => env!("CARGO_BIN_EXE_joint_feedforward"),
-        other => panic!("no node {other}"),
-    }
-}
-
-/// Node processes that are stopped with SIGINT (then killed) when dropped.
-struct Cell {
-    domain: u16,
-    children: Vec<(String, Child)>,
-}
-
-impl Cell {
-    fn new(domain: u16) -> Self {
-        Cell {
-            domain,
-            children: Vec::new(),
-        }
-    }
-
-    fn start(&mut self, node: &str, args: &[&str]) -> &mut Self {
-        let mut cmd = Command::new(binary(node));
-        if !args.is_empty() {
-            cmd.arg("--ros-args").args(args);
-        }
-        let child = cmd
-            .env("ROS_DOMAIN_ID", self.domain.to_string())
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {node}: {e}"));
-        self.children.push((node.into(), child));
-        self
-    }
-
-    /// Stops every node with SIGINT; their exit codes (None: had to be killed).
-    fn stop(&mut self) -> Vec<(String, Option<i32>)> {
-        edge_servo::tools::launch::interrupt_all(
-            self.children.drain(..).collect(),
-            Duration::from_secs(5),
-        )
-    }
-}
-
-impl Drop for Cell {
-    fn drop(&mut self) {
-        self.stop();
-    }
-}
 
 /// Runs the rclpy peer; its JSON answer.
 fn peer(domain: u16, args: &[&str]) -> Value {
-    let out = Command::new(format!("{ROOT}/scripts/venv-python"))
-        .arg(format!("{ROOT}/tests/python/cell_peer.py"))
-        .args(args)
-        .env("ROS_DOMAIN_ID", domain.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .output()
-        .expect("scripts/venv-python runs (scripts/setup-python.sh makes the venv)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "peer {args:?} failed:\n{stdout}\n{stderr}"
-    );
-    let line = stdout.lines().last().unwrap_or_default();
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("peer output {line:?}: {e}\n{stderr}"))
+    common::python::venv_python("cell_peer.py", args, Some(domain))
 }
 
 fn start_joints() -> String {
@@ -109,7 +38,7 @@ fn diag<'a>(seen: &'a Value, node: &str) -> &'a Value {
 #[test]
 fn rclpy_sees_every_node_its_joint_states_and_diagnostics() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 141;
+    let domain = NODES_RCLPY[0];
     let mut cell = Cell::new(domain);
     for node in [
         "sim_joint_state",
@@ -156,7 +85,7 @@ fn rclpy_sees_every_node_its_joint_states_and_diagnostics() {
 #[test]
 fn rclpy_feeds_images_and_joint_states_and_echoes_trajectories_and_commands() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 142;
+    let domain = NODES_RCLPY[1];
     let mut cell = Cell::new(domain);
     cell.start("edge_extractor", &[])
         .start("impedance_trajectory", &[])
@@ -186,7 +115,7 @@ fn rclpy_feeds_images_and_joint_states_and_echoes_trajectories_and_commands() {
 #[test]
 fn rclpy_lists_gets_and_sets_parameters_and_gets_refusals_with_reasons() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 143;
+    let domain = NODES_RCLPY[2];
     let mut cell = Cell::new(domain);
     cell.start("impedance_trajectory", &["-p", "method:=impedance"]);
     let seen = peer(
@@ -258,7 +187,7 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
     let joints = start_joints();
     // Joint states stop: joint_feedforward stops commanding.
     {
-        let domain = 144;
+        let domain = NODES_RCLPY[3];
         let mut cell = Cell::new(domain);
         cell.start("edge_extractor", &[])
             .start("impedance_trajectory", &[])
@@ -295,7 +224,7 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
     }
     // Images stop: the trajectory goes on to the end of the horizon, then stops.
     {
-        let domain = 145;
+        let domain = NODES_RCLPY[4];
         let mut cell = Cell::new(domain);
         cell.start("edge_extractor", &[])
             .start("impedance_trajectory", &["-p", "start_delay:=0.0"]);
@@ -322,7 +251,7 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
     }
     // Malformed messages are dropped and counted.
     {
-        let domain = 146;
+        let domain = NODES_RCLPY[5];
         let mut cell = Cell::new(domain);
         cell.start("edge_extractor", &[])
             .start("impedance_trajectory", &[]);
@@ -356,7 +285,7 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
 #[test]
 fn nodes_start_in_any_order_and_keep_working_when_a_peer_leaves_and_comes_back() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 147;
+    let domain = NODES_RCLPY[6];
     let joints = start_joints();
     let mut cell = Cell::new(domain);
     // Downstream first, upstream last.
@@ -377,7 +306,7 @@ fn nodes_start_in_any_order_and_keep_working_when_a_peer_leaves_and_comes_back()
 #[test]
 fn use_sim_time_follows_clock() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 148;
+    let domain = NODES_RCLPY[7];
     let mut cell = Cell::new(domain);
     cell.start("sim_joint_state", &["-p", "use_sim_time:=true"]);
     let seen = peer(domain, &["clock", "--start", "1000", "--seconds", "5"]);
@@ -399,7 +328,7 @@ fn use_sim_time_follows_clock() {
 #[test]
 fn remaps_namespaces_node_names_and_a_4_ms_cycle() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let domain = 149;
+    let domain = NODES_RCLPY[8];
     let mut cell = Cell::new(domain);
     cell.start(
         "sim_joint_state",

@@ -1,12 +1,14 @@
 //! The Python side of the interop tests is there: rclpy (ROS 2 Jazzy, Fast DDS) imports from the
 //! venv that `scripts/setup-python.sh` makes, with the package's Fast DDS profile loaded.
 
-use std::process::Command;
+mod common;
+
+use common::domains::PYTHON_ENV;
+use common::python::venv_command;
 
 #[test]
 fn rclpy_from_the_venv_creates_a_node_with_the_profile() {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let out = Command::new(format!("{root}/scripts/venv-python"))
+    let out = venv_command(Some(PYTHON_ENV))
         .args([
             "-c",
             "import os, rclpy\n\
@@ -16,7 +18,6 @@ fn rclpy_from_the_venv_creates_a_node_with_the_profile() {
              n.destroy_node()\n\
              rclpy.shutdown()",
         ])
-        .env("ROS_DOMAIN_ID", "41")
         .output()
         .expect("scripts/venv-python runs (run scripts/setup-python.sh first)");
     let stdout = String::from_utf8_lossy(&out.stdout);

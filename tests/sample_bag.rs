@@ -9,21 +9,22 @@
 //! at each cycle, which over DDS in real time can differ by a cycle from one run to the next,
 //! so they must agree at most cycles and stay close at all.
 //!
-//! ROS_DOMAIN_ID 176 on the loopback interface.
+//! ROS_DOMAIN_ID `common::domains::SAMPLE_BAG` on the loopback interface.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::{EdgeObservation, JointTrajectory};
-use edge_servo::tools::launch::interrupt_all;
 
 mod common;
 
+use common::domains::SAMPLE_BAG;
+use common::process::Running;
+
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-const DOMAIN: &str = "176";
 
 fn bin(name: &str) -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_edge_servo"))
@@ -34,33 +35,15 @@ fn bin(name: &str) -> PathBuf {
 
 fn command(name: &str) -> Command {
     let mut c = Command::new(bin(name));
-    c.env("ROS_DOMAIN_ID", DOMAIN)
+    c.env("ROS_DOMAIN_ID", SAMPLE_BAG.to_string())
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .env("EDGE_SERVO_SHARE", ROOT)
         .stdin(Stdio::null());
     c
 }
 
-/// A child stopped with SIGINT when dropped (killed if it does not exit in 5 s).
-struct Running(Option<Child>);
-
-impl Running {
-    /// SIGINT, 5 s to exit, then SIGKILL; the exit code (None: killed).
-    fn stop(&mut self) -> Option<i32> {
-        let child = self.0.take()?;
-        let stopped = interrupt_all(vec![(String::new(), child)], Duration::from_secs(5));
-        stopped.into_iter().next().and_then(|(_, code)| code)
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        self.stop();
-    }
-}
-
 fn spawn(c: &mut Command) -> Running {
-    Running(Some(c.stdout(Stdio::null()).spawn().unwrap()))
+    Running::spawn(c.stdout(Stdio::null()))
 }
 
 /// What the nodes publish when `bags/sample` is played into them, recorded into `out`.

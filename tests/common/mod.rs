@@ -2,10 +2,12 @@
 #![allow(dead_code)]
 
 pub mod cell;
+pub mod domains;
 pub mod launch;
+pub mod process;
+pub mod python;
 
 use std::path::Path;
-use std::process::Command;
 
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::{Image, JointState};
@@ -33,7 +35,7 @@ pub fn python_readers_agree(bag: &Path) {
             serde_json::json!([m.topic.name, m.log_time_ns, stamp])
         })
         .collect();
-    let out = Command::new(format!("{ROOT}/scripts/venv-python"))
+    let out = python::venv_command(None)
         .arg(format!("{ROOT}/tests/python/bag_check.py"))
         .arg("summary")
         .arg(bag)

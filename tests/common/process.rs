@@ -1,0 +1,65 @@
+//! One guard for the child processes of a test: stopped with SIGINT when dropped (a test that
+//! fails mid-way leaves no node running), killed if it does not exit within 5 s.
+
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A running child process.
+pub struct Running(Option<Child>);
+
+impl Running {
+    /// Spawns `c` with its stdout and stderr as `c` has them.
+    pub fn spawn(c: &mut Command) -> Self {
+        Running(Some(
+            c.spawn().unwrap_or_else(|e| panic!("starting {c:?}: {e}")),
+        ))
+    }
+
+    /// Spawns `c` with its stdout and stderr captured, for [`Self::stop_with`] to return (for
+    /// processes that print little: a full pipe would block them).
+    pub fn captured(c: &mut Command) -> Self {
+        Self::spawn(c.stdout(Stdio::piped()).stderr(Stdio::piped()))
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.0.as_ref().expect("running").id()
+    }
+
+    /// Sends `signal`.
+    pub fn signal(&self, signal: libc::c_int) {
+        if let Some(child) = &self.0 {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+        }
+    }
+
+    /// Sends `signal`, waits 5 s for the exit (then SIGKILL); what it printed, if captured.
+    pub fn stop_with(&mut self, signal: libc::c_int) -> Output {
+        self.signal(signal);
+        let child = self.0.take().expect("running");
+        let pid = child.id();
+        let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !waiter.is_finished() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if !waiter.is_finished() {
+            // SAFETY: as above.
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+        }
+        waiter.join().unwrap()
+    }
+
+    /// SIGINT, as Ctrl-C; the exit code (None: it had to be killed, or died of a signal).
+    pub fn stop(&mut self) -> Option<i32> {
+        self.stop_with(libc::SIGINT).status.code()
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if self.0.is_some() {
+            self.stop_with(libc::SIGINT);
+        }
+    }
+}

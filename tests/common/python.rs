@@ -1,0 +1,40 @@
+//! The venv's Python (ROS 2 Jazzy's rclpy, the bag readers), one way for every test:
+//! `scripts/venv-python`, which `scripts/setup-python.sh` makes work.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// `scripts/venv-python` on `domain` (loopback only) if given.
+pub fn venv_command(domain: Option<u16>) -> Command {
+    let mut c = Command::new(format!("{ROOT}/scripts/venv-python"));
+    if let Some(d) = domain {
+        c.env("ROS_DOMAIN_ID", d.to_string())
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    }
+    c
+}
+
+/// Runs `args` in the venv's Python; its stdout, or a panic with all of its output.
+pub fn venv_output(domain: Option<u16>, args: &[&str]) -> String {
+    let out = venv_command(domain)
+        .args(args)
+        .output()
+        .expect("scripts/venv-python runs (scripts/setup-python.sh makes the venv)");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{args:?} failed:\n{stdout}\n{stderr}");
+    stdout
+}
+
+/// Runs `tests/python/<script>` with `args`; the JSON of its last line of output.
+pub fn venv_python(script: &str, args: &[&str], domain: Option<u16>) -> Value {
+    let path = format!("{ROOT}/tests/python/{script}");
+    let mut all = vec![path.as_str()];
+    all.extend_from_slice(args);
+    let stdout = venv_output(domain, &all);
+    let line = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("{script} {args:?} printed {line:?}: {e}"))
+}
