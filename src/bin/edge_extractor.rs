@@ -203,8 +203,7 @@ fn run() -> Result<()> {
                         camera
                             .is_none()
                             .then(|| Health::warn("waiting for camera_info")),
-                        (!n.last_reason.is_empty())
-                            .then(|| Health::warn(std::mem::take(&mut n.last_reason))),
+                        (!n.last_reason.is_empty()).then(|| Health::warn(n.last_reason.clone())),
                     ],
                     Health::ok("extracting"),
                 );
