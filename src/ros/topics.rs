@@ -14,163 +14,159 @@ pub const DIAGNOSTICS: &str = "/diagnostics";
 pub const ROSOUT: &str = "/rosout";
 pub const CLOCK: &str = "/clock";
 
+/// Types, QoS and bag specs of the cell's topics (the ROS side).
 #[cfg(feature = "ros")]
-use crate::bag::TopicSpec;
-#[cfg(feature = "ros")]
-use crate::bag::{Durability, History, QosProfile, Reliability};
-#[cfg(feature = "ros")]
-use crate::ros::msg::{
-    CameraInfo, Clock, DiagnosticArray, EdgeObservation, Float64MultiArray, Image, JointState,
-    JointTrajectory, Log, Path,
-};
-#[cfg(feature = "ros")]
-use crate::ros::RosMessage;
+mod typed {
+    use super::*;
+    use crate::bag::TopicSpec;
+    use crate::bag::{Durability, History, QosProfile, Reliability};
+    use crate::ros::msg::{
+        CameraInfo, Clock, DiagnosticArray, EdgeObservation, Float64MultiArray, Image, JointState,
+        JointTrajectory, Log, Path,
+    };
+    use crate::ros::RosMessage;
 
-#[cfg(feature = "ros")]
-/// How a topic is published.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TopicQos {
-    /// Best effort, volatile, keep last `depth` (REP 2003 sensor data).
-    SensorData(u64),
-    /// Reliable, volatile, keep last `depth`.
-    Reliable(u64),
-}
+    /// How a topic is published.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum TopicQos {
+        /// Best effort, volatile, keep last `depth` (REP 2003 sensor data).
+        SensorData(u64),
+        /// Reliable, volatile, keep last `depth`.
+        Reliable(u64),
+    }
 
-#[cfg(feature = "ros")]
-impl TopicQos {
-    /// The profile as a bag records it.
-    pub fn bag_profile(self) -> QosProfile {
-        let (reliability, depth) = match self {
-            TopicQos::SensorData(d) => (Reliability::BestEffort, d),
-            TopicQos::Reliable(d) => (Reliability::Reliable, d),
-        };
-        QosProfile {
-            history: History::KeepLast,
-            depth,
-            reliability,
-            durability: Durability::Volatile,
-            ..QosProfile::default()
+    impl TopicQos {
+        /// The profile as a bag records it.
+        pub fn bag_profile(self) -> QosProfile {
+            let (reliability, depth) = match self {
+                TopicQos::SensorData(d) => (Reliability::BestEffort, d),
+                TopicQos::Reliable(d) => (Reliability::Reliable, d),
+            };
+            QosProfile {
+                history: History::KeepLast,
+                depth,
+                reliability,
+                durability: Durability::Volatile,
+                ..QosProfile::default()
+            }
+        }
+
+        /// The profile for ros2-client.
+        pub fn ros_profile(self) -> ros2_client::QosProfile {
+            match self {
+                TopicQos::SensorData(d) => crate::ros::node::sensor_qos_depth(d as usize),
+                TopicQos::Reliable(d) => crate::ros::node::reliable_qos(d as usize),
+            }
+        }
+
+        /// For the README: `best effort, keep last 5`.
+        pub fn describe(self) -> String {
+            match self {
+                TopicQos::SensorData(d) => format!("best effort, volatile, keep last {d}"),
+                TopicQos::Reliable(d) => format!("reliable, volatile, keep last {d}"),
+            }
         }
     }
 
-    /// The profile for ros2-client.
-    pub fn ros_profile(self) -> ros2_client::QosProfile {
-        match self {
-            TopicQos::SensorData(d) => crate::ros::node::sensor_qos_depth(d as usize),
-            TopicQos::Reliable(d) => crate::ros::node::reliable_qos(d as usize),
+    /// One topic of the cell.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct CellTopic {
+        pub name: &'static str,
+        pub type_name: &'static str,
+        pub qos: TopicQos,
+        /// Who publishes it.
+        pub publisher: &'static str,
+    }
+
+    impl CellTopic {
+        /// The topic as a bag records it.
+        pub fn spec(&self) -> TopicSpec {
+            let (name, qos) = (self.name, vec![self.qos.bag_profile()]);
+            match self.type_name {
+                JointState::TYPE_NAME => TopicSpec::of::<JointState>(name, qos),
+                Image::TYPE_NAME => TopicSpec::of::<Image>(name, qos),
+                CameraInfo::TYPE_NAME => TopicSpec::of::<CameraInfo>(name, qos),
+                EdgeObservation::TYPE_NAME => TopicSpec::of::<EdgeObservation>(name, qos),
+                JointTrajectory::TYPE_NAME => TopicSpec::of::<JointTrajectory>(name, qos),
+                Path::TYPE_NAME => TopicSpec::of::<Path>(name, qos),
+                Float64MultiArray::TYPE_NAME => TopicSpec::of::<Float64MultiArray>(name, qos),
+                DiagnosticArray::TYPE_NAME => TopicSpec::of::<DiagnosticArray>(name, qos),
+                Log::TYPE_NAME => TopicSpec::of::<Log>(name, qos),
+                Clock::TYPE_NAME => TopicSpec::of::<Clock>(name, qos),
+                other => unreachable!("cell topic type {other} without a message struct"),
+            }
         }
     }
 
-    /// For the README: `best effort, keep last 5`.
-    pub fn describe(self) -> String {
-        match self {
-            TopicQos::SensorData(d) => format!("best effort, volatile, keep last {d}"),
-            TopicQos::Reliable(d) => format!("reliable, volatile, keep last {d}"),
-        }
+    /// Every topic of the cell.
+    pub const CELL_TOPICS: &[CellTopic] = &[
+        CellTopic {
+            name: JOINT_STATES,
+            type_name: JointState::TYPE_NAME,
+            qos: TopicQos::Reliable(10),
+            publisher: "sim_joint_state",
+        },
+        CellTopic {
+            name: IMAGE,
+            type_name: Image::TYPE_NAME,
+            qos: TopicQos::SensorData(5),
+            publisher: "sim_camera",
+        },
+        CellTopic {
+            name: CAMERA_INFO,
+            type_name: CameraInfo::TYPE_NAME,
+            qos: TopicQos::SensorData(5),
+            publisher: "sim_camera",
+        },
+        CellTopic {
+            name: EDGE,
+            type_name: EdgeObservation::TYPE_NAME,
+            qos: TopicQos::Reliable(10),
+            publisher: "edge_extractor",
+        },
+        CellTopic {
+            name: DESIRED_TRAJECTORY,
+            type_name: JointTrajectory::TYPE_NAME,
+            qos: TopicQos::Reliable(10),
+            publisher: "impedance_trajectory",
+        },
+        CellTopic {
+            name: SENSED_PATH,
+            type_name: Path::TYPE_NAME,
+            qos: TopicQos::Reliable(5),
+            publisher: "impedance_trajectory",
+        },
+        CellTopic {
+            name: DESIRED_PATH,
+            type_name: Path::TYPE_NAME,
+            qos: TopicQos::Reliable(5),
+            publisher: "impedance_trajectory",
+        },
+        CellTopic {
+            name: COMMANDS,
+            type_name: Float64MultiArray::TYPE_NAME,
+            qos: TopicQos::Reliable(10),
+            publisher: "joint_feedforward",
+        },
+        CellTopic {
+            name: DIAGNOSTICS,
+            type_name: DiagnosticArray::TYPE_NAME,
+            qos: TopicQos::Reliable(10),
+            publisher: "every node",
+        },
+    ];
+
+    /// The cell topic called `name`.
+    pub fn cell_topic(name: &str) -> Option<&'static CellTopic> {
+        CELL_TOPICS.iter().find(|t| t.name == name)
+    }
+
+    /// The QoS of a cell topic for ros2-client (reliable, keep last 10 for a topic not in the table).
+    pub fn qos(name: &str) -> ros2_client::QosProfile {
+        cell_topic(name)
+            .map_or(TopicQos::Reliable(10), |t| t.qos)
+            .ros_profile()
     }
 }
-
 #[cfg(feature = "ros")]
-/// One topic of the cell.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CellTopic {
-    pub name: &'static str,
-    pub type_name: &'static str,
-    pub qos: TopicQos,
-    /// Who publishes it.
-    pub publisher: &'static str,
-}
-
-#[cfg(feature = "ros")]
-impl CellTopic {
-    /// The topic as a bag records it.
-    pub fn spec(&self) -> TopicSpec {
-        let (name, qos) = (self.name, vec![self.qos.bag_profile()]);
-        match self.type_name {
-            JointState::TYPE_NAME => TopicSpec::of::<JointState>(name, qos),
-            Image::TYPE_NAME => TopicSpec::of::<Image>(name, qos),
-            CameraInfo::TYPE_NAME => TopicSpec::of::<CameraInfo>(name, qos),
-            EdgeObservation::TYPE_NAME => TopicSpec::of::<EdgeObservation>(name, qos),
-            JointTrajectory::TYPE_NAME => TopicSpec::of::<JointTrajectory>(name, qos),
-            Path::TYPE_NAME => TopicSpec::of::<Path>(name, qos),
-            Float64MultiArray::TYPE_NAME => TopicSpec::of::<Float64MultiArray>(name, qos),
-            DiagnosticArray::TYPE_NAME => TopicSpec::of::<DiagnosticArray>(name, qos),
-            Log::TYPE_NAME => TopicSpec::of::<Log>(name, qos),
-            Clock::TYPE_NAME => TopicSpec::of::<Clock>(name, qos),
-            other => unreachable!("cell topic type {other} without a message struct"),
-        }
-    }
-}
-
-#[cfg(feature = "ros")]
-/// Every topic of the cell.
-pub const CELL_TOPICS: &[CellTopic] = &[
-    CellTopic {
-        name: JOINT_STATES,
-        type_name: JointState::TYPE_NAME,
-        qos: TopicQos::Reliable(10),
-        publisher: "sim_joint_state",
-    },
-    CellTopic {
-        name: IMAGE,
-        type_name: Image::TYPE_NAME,
-        qos: TopicQos::SensorData(5),
-        publisher: "sim_camera",
-    },
-    CellTopic {
-        name: CAMERA_INFO,
-        type_name: CameraInfo::TYPE_NAME,
-        qos: TopicQos::SensorData(5),
-        publisher: "sim_camera",
-    },
-    CellTopic {
-        name: EDGE,
-        type_name: EdgeObservation::TYPE_NAME,
-        qos: TopicQos::Reliable(10),
-        publisher: "edge_extractor",
-    },
-    CellTopic {
-        name: DESIRED_TRAJECTORY,
-        type_name: JointTrajectory::TYPE_NAME,
-        qos: TopicQos::Reliable(10),
-        publisher: "impedance_trajectory",
-    },
-    CellTopic {
-        name: SENSED_PATH,
-        type_name: Path::TYPE_NAME,
-        qos: TopicQos::Reliable(5),
-        publisher: "impedance_trajectory",
-    },
-    CellTopic {
-        name: DESIRED_PATH,
-        type_name: Path::TYPE_NAME,
-        qos: TopicQos::Reliable(5),
-        publisher: "impedance_trajectory",
-    },
-    CellTopic {
-        name: COMMANDS,
-        type_name: Float64MultiArray::TYPE_NAME,
-        qos: TopicQos::Reliable(10),
-        publisher: "joint_feedforward",
-    },
-    CellTopic {
-        name: DIAGNOSTICS,
-        type_name: DiagnosticArray::TYPE_NAME,
-        qos: TopicQos::Reliable(10),
-        publisher: "every node",
-    },
-];
-
-#[cfg(feature = "ros")]
-/// The cell topic called `name`.
-pub fn cell_topic(name: &str) -> Option<&'static CellTopic> {
-    CELL_TOPICS.iter().find(|t| t.name == name)
-}
-
-#[cfg(feature = "ros")]
-/// The QoS of a cell topic for ros2-client (reliable, keep last 10 for a topic not in the table).
-pub fn qos(name: &str) -> ros2_client::QosProfile {
-    cell_topic(name)
-        .map_or(TopicQos::Reliable(10), |t| t.qos)
-        .ros_profile()
-}
+pub use typed::*;
