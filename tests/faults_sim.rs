@@ -125,6 +125,15 @@ fn stalls_of_every_node_are_bridged_or_end_in_a_controlled_stop_and_the_cell_goe
             let end = &r.trace[r.trace.len() - 40..];
             let travel = (end[end.len() - 1].reference[1] - end[0].reference[1]).abs();
             assert!(travel > 0.05, "not moving at the end ({travel} m); {what}");
+            // ... and the arm with it (not the reference alone, with the stage refusing every
+            // trajectory: a hold off the tool orientation once did that, see the approach in
+            // nodes::joint_feedforward).
+            let moved = (end[end.len() - 1].actual[1] - end[0].actual[1]).abs();
+            assert!(
+                moved > 0.05,
+                "the arm stands at the end ({moved} m); {what}"
+            );
+            assert!(r.command.trajectories_discontinuous <= 5, "{what}");
         }
     }
     eprintln!("{}", report.join("\n"));

@@ -168,18 +168,7 @@ pub(crate) fn run(args: LaunchArgs) -> Result<()> {
         );
         print_metrics(&metrics);
         if let Some(c) = report.command {
-            println!(
-                "  command stage: {} cycles answered from a fresh trajectory, {} bridged from the \
-                 preview, {} controlled stops ({} cycles stopping or stopped), {} holds after \
-                 missed answers ({} cycles held); the guard acted in {}",
-                c.fresh,
-                c.bridged,
-                c.stops,
-                c.stopping + c.stopped,
-                c.holds,
-                c.holding,
-                c.guard_acted
-            );
+            println!("  command stage: {}", c.summary());
         }
         if let Some(t) = report.trajectory {
             if t.stops + t.resyncs > 0 {

@@ -88,18 +88,9 @@ pub(crate) fn run(args: SimulateArgs) -> Result<()> {
         result.counters.unseen_steps,
         result.counters.stops
     );
-    let c = &result.command;
     println!(
-        "  command stage: {} cycles fresh, {} bridged from the preview, {} controlled stops ({} \
-         cycles stopping or stopped), {} holds ({} cycles); the guard acted in {}; the robot \
-         missed {} answers",
-        c.fresh,
-        c.bridged,
-        c.stops,
-        c.stopping + c.stopped,
-        c.holds,
-        c.holding,
-        c.guard_acted,
+        "  command stage: {}; the robot missed {} answers",
+        result.command.summary(),
         result.missed_answers
     );
     if !setup.faults.is_empty() {
