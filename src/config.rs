@@ -121,7 +121,7 @@ pub struct JointFeedforwardConfig {
     /// on /joint_trajectory_controller/joint_trajectory (joint_trajectory_controller).
     pub output: String,
     /// cycle_time, command_deadline, stop_acceleration_fraction, rejoin_tolerance,
-    /// rest_rejoin_tolerance, max_missed_cycles: the command stage.
+    /// max_missed_cycles: the command stage.
     #[serde(flatten)]
     pub command: CommandParams,
     /// With no joint state for this long the node reports that it stopped commanding [s].

@@ -454,12 +454,8 @@ impl<'a> Cell<'a> {
                     .on_camera_info(Ok(self.setup.camera.camera.clone()))
             }
             (Part::Extractor, Msg::Image { exposure, image }) => {
-                self.extractor.on_image(
-                    secs(exposure),
-                    &self.cell.params.camera_frame,
-                    image,
-                    secs(now),
-                );
+                self.extractor
+                    .on_image(exposure, &self.cell.params.camera_frame, image, secs(now));
                 self.extract(now, observer);
             }
             (Part::Trajectory, Msg::Edge(obs)) => {

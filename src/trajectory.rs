@@ -16,7 +16,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::cell::CellConfig;
@@ -221,6 +221,9 @@ pub struct TrajectoryGenerator {
     /// After a stop: the step from which the reference accelerates again.
     resume_at: Option<u64>,
     plan: Option<LastPlan>,
+    /// After a re-synchronisation: the tool orientation turns from the measured one back to the
+    /// reference's, so that the first plan starts at the measured joint angles.
+    orientation_blend: Option<OrientationBlend>,
     counters: TrajectoryCounters,
     // Buffers reused every cycle.
     sensed_rel: Vec<Vector3<f64>>,
@@ -250,6 +253,7 @@ impl TrajectoryGenerator {
             last_seen: None,
             resume_at: None,
             plan: None,
+            orientation_blend: None,
             counters: TrajectoryCounters::default(),
             sensed_rel: vec![Vector3::zeros(); n_i + 2],
             out_rel: vec![Vector3::zeros(); params.filter.n_i + 1],
@@ -432,7 +436,12 @@ impl TrajectoryGenerator {
     /// was stopped): the reference time becomes that of the nearest point of the current pass,
     /// the edge offset where the tool is, the mode [`Mode::Stopped`] (tracking resumes with the
     /// next image that shows the edge ahead), and what was seen is forgotten (it was sampled
-    /// along the old schedule).
+    /// along the old schedule). The tool orientation starts from the measured one and turns
+    /// back to the reference's ([`OrientationBlend`]): the first plan starts at `q` itself, which
+    /// the command stage takes. (A held command carries eq. (1)'s lead, which differs per
+    /// joint, so an arm that rests there is off the reference orientation: 0.04 to 0.07 rad in
+    /// a5 and a6 after a 400 ms stall at the paper's speed, beyond the stage's
+    /// `rejoin_tolerance`.)
     pub fn resync_at_rest(&mut self, q: &JointVector) {
         let p = self.ik.fk(q).translation.vector;
         if self.tau >= 0.0 {
@@ -448,6 +457,10 @@ impl TrajectoryGenerator {
         self.last_seen = None;
         self.resume_at = None;
         self.plan = None;
+        let t0 = self.params.filter.cycle_time;
+        let measured = self.ik.fk(q).rotation;
+        self.orientation_blend =
+            OrientationBlend::new(measured, self.reference.orientation(), self.k, t0);
         self.counters.resyncs += 1;
     }
 
@@ -630,11 +643,17 @@ impl TrajectoryGenerator {
         }
 
         // IK along the horizon from the last command.
-        let orientation = self.reference.orientation();
+        let reference_orientation = self.reference.orientation();
+        if self.orientation_blend.is_some_and(|b| b.done(k)) {
+            self.orientation_blend = None;
+        }
         let mut joints = Vec::with_capacity(n_d + 1);
         let mut q = self.q;
         let mut ik_error = None;
         for (i, pos) in positions.iter().take(n_d + 1).enumerate() {
+            let orientation = self
+                .orientation_blend
+                .map_or(reference_orientation, |b| b.at(k + i as u64));
             let pose = Isometry3::from_parts(Translation3::from(*pos), orientation);
             match self.ik.solve(&pose, &q, t0) {
                 Ok(next) => {
@@ -686,6 +705,64 @@ impl TrajectoryGenerator {
             mode: self.mode,
             ik_error,
         }
+    }
+}
+
+/// The tool orientation from `from` (measured at a re-synchronisation, step `start`) to `to`
+/// (the reference's) along the quintic smoothstep over whole cycles: zero angular velocity and
+/// acceleration at both ends, the peak angular acceleration at most
+/// [`OrientationBlend::ACCELERATION`], never shorter than [`OrientationBlend::MIN_DURATION`].
+#[derive(Debug, Clone, Copy)]
+pub struct OrientationBlend {
+    from: UnitQuaternion<f64>,
+    to: UnitQuaternion<f64>,
+    start: u64,
+    steps: u64,
+}
+
+impl OrientationBlend {
+    /// Peak angular acceleration of the turn [rad/s^2]: a few percent of the wrist joints'
+    /// limits (133 to 268 rad/s^2 on the KR6), so the turn needs no more than the arm at rest
+    /// can give at once, whichever joints make it.
+    pub const ACCELERATION: f64 = 5.0;
+    /// Shortest turn [s].
+    pub const MIN_DURATION: f64 = 0.1;
+    /// Peak of the smoothstep's second derivative over a unit turn in unit time: 10 / sqrt(3).
+    const PEAK: f64 = 5.773_502_691_896_258;
+
+    /// The turn from `from` to `to` beginning at step `start` (cycle time `t0` [s]); None when
+    /// they are the same orientation.
+    pub fn new(
+        from: UnitQuaternion<f64>,
+        to: UnitQuaternion<f64>,
+        start: u64,
+        t0: f64,
+    ) -> Option<Self> {
+        let angle = from.angle_to(&to);
+        if angle.is_nan() || angle <= 1e-9 {
+            return None;
+        }
+        let duration = (Self::PEAK * angle / Self::ACCELERATION)
+            .sqrt()
+            .max(Self::MIN_DURATION);
+        Some(OrientationBlend {
+            from,
+            to,
+            start,
+            steps: (duration / t0).ceil() as u64,
+        })
+    }
+
+    /// The orientation at step `k`.
+    pub fn at(&self, k: u64) -> UnitQuaternion<f64> {
+        let u = (k.saturating_sub(self.start) as f64 / self.steps as f64).min(1.0);
+        let s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+        self.from.slerp(&self.to, s)
+    }
+
+    /// Whether the turn is over by step `k`.
+    pub fn done(&self, k: u64) -> bool {
+        k >= self.start + self.steps
     }
 }
 
@@ -795,6 +872,43 @@ mod tests {
         g.reset();
         let out = run(&mut g, |_| Some(x_edge), 50, 50);
         assert!(out.iter().all(|o| o.mode == Mode::Tracking));
+    }
+
+    #[test]
+    fn a_resync_off_the_reference_orientation_starts_at_the_measured_angles() {
+        // The arm rests where a held command left it: the wrist off the reference orientation
+        // by what eq. (1)'s lead gives (0.04 to 0.07 rad seen in a5 and a6).
+        let (mut g, cell) = generator(Method::Modified);
+        let x_edge = cell.reference.state(0.0).position.x;
+        let out = run(&mut g, |_| Some(x_edge), 100, 100);
+        let q = out.last().unwrap().joints[0] + JointVector::new(0.0, 0.0, 0.0, 0.0, 0.05, -0.06);
+        g.resync_at_rest(&q);
+        let out = run(&mut g, |_| Some(x_edge), 120, 120);
+        // The first plan starts with the measured orientation, at the angles the command
+        // stage takes (within its rejoin_tolerance of 0.02 rad; the tool's position moves by
+        // the plan's first step, 2 mm here).
+        let first = out[0].joints[0];
+        assert!((first - q).abs().max() < 0.005, "{first:?} against {q:?}");
+        let measured = cell.ik.fk(&q).rotation;
+        let start = cell.ik.fk(&first).rotation.angle_to(&measured);
+        assert!(start < 1e-6, "{start}");
+        // Then the orientation turns back to the reference's, monotonically and smoothly: its
+        // angular acceleration within OrientationBlend::ACCELERATION.
+        let reference = cell.reference.orientation();
+        let angles: Vec<f64> = out
+            .iter()
+            .map(|o| cell.ik.fk(&o.joints[0]).rotation.angle_to(&reference))
+            .collect();
+        assert!(angles[0] > 0.05, "{}", angles[0]);
+        assert!(angles.windows(2).all(|w| w[1] <= w[0] + 1e-9), "{angles:?}");
+        assert!(*angles.last().unwrap() < 1e-6, "{angles:?}");
+        let t0 = 0.012;
+        let peak = angles
+            .windows(3)
+            .map(|w| ((w[2] - 2.0 * w[1] + w[0]) / (t0 * t0)).abs())
+            .fold(0.0, f64::max);
+        assert!(peak <= OrientationBlend::ACCELERATION * 1.05, "{peak}");
+        assert!(peak > 0.5 * OrientationBlend::ACCELERATION, "{peak}");
     }
 
     #[test]

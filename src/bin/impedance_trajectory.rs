@@ -15,12 +15,11 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::ImpedanceTrajectoryConfig;
-use edge_servo::edge::EdgePoint;
 use edge_servo::nodes::diagnostics::Health;
 use edge_servo::nodes::impedance_trajectory::{
     ImpedanceTrajectoryDiagnostics, Supervision, TrajectoryNode,
 };
-use edge_servo::ros::convert::{path, seconds, JointOrder};
+use edge_servo::ros::convert::{edge_points, path, seconds, JointOrder};
 use edge_servo::ros::msg::{EdgeObservation, Header, JointState, JointTrajectory, Path};
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
@@ -28,7 +27,6 @@ use edge_servo::ros::topics;
 use edge_servo::tools::trace::Trace;
 use edge_servo::trajectory::Mode;
 use futures::{select, StreamExt};
-use nalgebra::Point3;
 
 fn main() -> ExitCode {
     edge_servo::ros::node::main_of("impedance_trajectory", run)
@@ -117,15 +115,7 @@ fn run() -> Result<()> {
                 r = edge_stream.next() => {
                     let Some(Ok((obs, _))) = r else { continue };
                     observed_at = Some(Instant::now());
-                    let points = if obs.valid {
-                        Ok(obs
-                            .points
-                            .iter()
-                            .map(|p| EdgePoint { u: 0.0, v: 0.0, point: Point3::new(p.x, p.y, p.z) })
-                            .collect())
-                    } else {
-                        Err(obs.reason.clone())
-                    };
+                    let points = edge_points(&obs);
                     state.on_observation(seconds(&obs.header.stamp), points);
                 }
                 _ = tick.next() => {

@@ -204,9 +204,6 @@ fn run() -> Result<()> {
             if stage.last_source() == Some(Source::Fresh) {
                 last_fresh = Some(now);
             }
-            if let Some(what) = stage.take_notice() {
-                node.info(&what);
-            }
             if let Some(why) = stage.take_rejection() {
                 if why != last_reason {
                     node.warn(&why);

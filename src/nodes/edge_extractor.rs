@@ -15,6 +15,7 @@ use std::collections::VecDeque;
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
+use super::diagnostics::{Health, Percentiles};
 use crate::camera::{camera_pose_at, CameraError, CameraIntrinsics, CameraModel};
 use crate::cell::CellConfig;
 use crate::config::EdgeExtractorConfig;
@@ -34,11 +35,17 @@ pub enum ExtractorError {
     History(#[from] JointHistoryError),
 }
 
+/// Images that stopped for this long, after they had come, are an ERROR [s].
+pub const INPUT_TIMEOUT: f64 = 0.5;
+
 /// The answer to one image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
     /// The image's stamp: its exposure [s].
     pub exposure: f64,
+    /// The same stamp [ns], exactly as the image had it (for the answer's header: a reader
+    /// pairs the two by equal stamps).
+    pub stamp_ns: i64,
     /// The image's frame (the camera's optical frame).
     pub frame_id: String,
     /// The camera pose at the exposure, base frame, when it was known.
@@ -66,11 +73,11 @@ pub struct EdgeExtractorDiagnostics {
     #[serde(flatten)]
     pub counters: ExtractorCounters,
     /// From an image's arrival to its observation leaving.
-    pub arrival_to_publish_p50_p99_max_us: super::diagnostics::Percentiles,
+    pub arrival_to_publish_p50_p99_max_us: Percentiles,
 }
 
 struct Waiting {
-    exposure: f64,
+    stamp_ns: i64,
     frame_id: String,
     image: OwnedImage,
     arrived: f64,
@@ -134,6 +141,38 @@ impl ExtractorNode {
         self.last_reason.take()
     }
 
+    /// The report of the last period: the health (images that stopped [`INPUT_TIMEOUT`] ago,
+    /// after they had come, are an ERROR; no calibration yet, or a problem since the last report,
+    /// a WARN) and the counters. `images_silent` is the time since the last image [s], None
+    /// before the first; `latency` the node's arrival-to-publish percentiles. The problem is
+    /// reported once.
+    pub fn diagnostics(
+        &mut self,
+        images_silent: Option<f64>,
+        latency: Percentiles,
+    ) -> (Health, EdgeExtractorDiagnostics) {
+        let reason = self.last_reason.take();
+        let health = Health::cascade(
+            [
+                images_silent.filter(|d| *d > INPUT_TIMEOUT).map(|d| {
+                    Health::error(format!("images stopped {d:.1} s ago: no edge to publish"))
+                }),
+                self.camera
+                    .is_none()
+                    .then(|| Health::warn("waiting for camera_info")),
+                reason.map(Health::warn),
+            ],
+            Health::ok("extracting"),
+        );
+        (
+            health,
+            EdgeExtractorDiagnostics {
+                counters: self.counters,
+                arrival_to_publish_p50_p99_max_us: latency,
+            },
+        )
+    }
+
     /// A calibration (camera_info), or why it could not be read. A new one replaces the old
     /// when it differs.
     pub fn on_camera_info(&mut self, intrinsics: Result<CameraIntrinsics, String>) {
@@ -170,11 +209,11 @@ impl ExtractorNode {
         }
     }
 
-    /// An image exposed at `exposure` [s] that `arrived` now [s].
-    pub fn on_image(&mut self, exposure: f64, frame_id: &str, image: OwnedImage, arrived: f64) {
+    /// An image stamped (exposed) at `stamp_ns` [ns] that `arrived` now [s].
+    pub fn on_image(&mut self, stamp_ns: i64, frame_id: &str, image: OwnedImage, arrived: f64) {
         self.counters.images += 1;
         self.waiting.push_back(Waiting {
-            exposure,
+            stamp_ns,
             frame_id: frame_id.to_string(),
             image,
             arrived,
@@ -190,7 +229,7 @@ impl ExtractorNode {
                 &self.model,
                 self.camera_frame,
                 &self.history,
-                front.exposure,
+                front.stamp_ns as f64 * 1e-9,
             );
             let pending = matches!(
                 pose,
@@ -204,7 +243,8 @@ impl ExtractorNode {
             }
             let w = self.waiting.pop_front().expect("front exists");
             let mut obs = Observation {
-                exposure: w.exposure,
+                exposure: w.stamp_ns as f64 * 1e-9,
+                stamp_ns: w.stamp_ns,
                 frame_id: w.frame_id,
                 camera_pose: None,
                 points: Vec::new(),

@@ -33,15 +33,6 @@
 //! re-synchronises from the measured joint states), and a trajectory from elsewhere never makes
 //! the arm jump.
 //!
-//! - **Approach**: with the arm at rest (holding, stopped, or before the first command), a
-//!   trajectory that starts at rest within `rest_rejoin_tolerance` (0.2 rad) but beyond
-//!   `rejoin_tolerance` is taken through a rest-to-rest move onto it: an offset, added to
-//!   everything followed, that falls from (arm - trajectory) to zero along a quintic smoothstep,
-//!   all joints together, each within `stop_acceleration_fraction` of its limit. A hold needs it:
-//!   the held command carries eq. (1)'s lead, which differs per joint, so the arm rests off the
-//!   tool orientation that the generator plans with after it re-synchronised there (0.04 to 0.07
-//!   rad in a5 and a6 after a 400 ms stall of this node at the paper's speed).
-//!
 //! Whatever comes in, a last guard keeps the command's second difference per joint within
 //! `B_j = (|1 - sum_i K_ij| + sum_i |K_ij|) a_max_j T0^2` (a_max_j: the joint's acceleration
 //! limit, K_ij: the gains of eq. (1)). Eq. (1) gives
@@ -115,12 +106,6 @@ pub struct CommandParams {
     /// Unanswered ticks in a row across which the stage keeps to the plan; after more it holds
     /// the robot's last command.
     pub max_missed_cycles: u32,
-    /// With the arm at rest (holding, stopped, or before the first command), a trajectory that
-    /// starts at rest this close (per joint) [rad] is taken through an approach: the command
-    /// moves from where the arm rests onto it, rest to rest, within the stop's deceleration.
-    /// (A held command carries eq. (1)'s lead, which differs per joint, so it lies off the tool
-    /// orientation the generator plans with after it re-synchronised there.)
-    pub rest_rejoin_tolerance: f64,
 }
 
 impl Default for CommandParams {
@@ -131,7 +116,6 @@ impl Default for CommandParams {
             stop_acceleration_fraction: 0.5,
             rejoin_tolerance: 0.02,
             max_missed_cycles: 1,
-            rest_rejoin_tolerance: 0.2,
         }
     }
 }
@@ -174,13 +158,6 @@ impl CommandParams {
             self.rejoin_tolerance,
             "in (0, 1] rad",
             self.rejoin_tolerance > 0.0 && self.rejoin_tolerance <= 1.0,
-        )?;
-        range(
-            "rest_rejoin_tolerance",
-            self.rest_rejoin_tolerance,
-            "in [rejoin_tolerance, 1] rad",
-            self.rest_rejoin_tolerance >= self.rejoin_tolerance
-                && self.rest_rejoin_tolerance <= 1.0,
         )?;
         if self.max_missed_cycles > 100 {
             return Err(CommandError::Range {
@@ -265,9 +242,6 @@ pub struct CommandCounters {
     pub trajectories_stale: u64,
     pub trajectories_ahead: u64,
     pub trajectories_discontinuous: u64,
-    /// Trajectories taken from rest through an approach (`rest_rejoin_tolerance`).
-    #[serde(default)]
-    pub approaches: u64,
 }
 
 impl CommandCounters {
@@ -275,15 +249,14 @@ impl CommandCounters {
     pub fn summary(&self) -> String {
         format!(
             "{} cycles fresh, {} bridged from the preview, {} controlled stops ({} cycles \
-             stopping or stopped), {} holds after missed answers ({} cycles held), {} approaches \
-             from rest; the guard acted in {}",
+             stopping or stopped), {} holds after missed answers ({} cycles held); the guard \
+             acted in {}",
             self.fresh,
             self.bridged,
             self.stops,
             self.stopping + self.stopped,
             self.holds,
             self.holding,
-            self.approaches,
             self.guard_acted
         )
     }
@@ -357,52 +330,6 @@ impl Plan {
     }
 }
 
-/// A rest-to-rest move from where the arm rested onto a trajectory: an offset added to the
-/// trajectory that falls from `offset` at `start` to zero at `start + duration` along the
-/// quintic smoothstep (zero velocity and acceleration at both ends).
-#[derive(Debug, Clone, Copy)]
-struct Approach {
-    offset: JointVector,
-    start: f64,
-    duration: f64,
-}
-
-impl Approach {
-    /// Peak of the smoothstep's second derivative over a unit move in unit time: 10 / sqrt(3).
-    const PEAK: f64 = 5.773_502_691_896_258;
-
-    /// The approach from `from` onto `to` from `t`, each joint's peak acceleration within
-    /// `acceleration` (all joints together: the slowest sets the duration, whole cycles).
-    fn new(
-        t: f64,
-        from: &JointVector,
-        to: &JointVector,
-        acceleration: &JointVector,
-        t0: f64,
-    ) -> Self {
-        let offset = from - to;
-        let time = (0..N_JOINTS)
-            .map(|j| (Self::PEAK * offset[j].abs() / acceleration[j]).sqrt())
-            .fold(0.0, f64::max);
-        Approach {
-            offset,
-            start: t,
-            duration: (time / t0).ceil().max(1.0) * t0,
-        }
-    }
-
-    /// The offset at `t`.
-    fn at(&self, t: f64) -> JointVector {
-        let u = ((t - self.start) / self.duration).clamp(0.0, 1.0);
-        let s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
-        self.offset * (1.0 - s)
-    }
-
-    fn end(&self) -> f64 {
-        self.start + self.duration
-    }
-}
-
 /// What the stage follows.
 #[derive(Debug, Clone)]
 enum Following {
@@ -422,8 +349,6 @@ pub struct CommandStage {
     stop_acceleration: JointVector,
     max_acceleration: JointVector,
     following: Following,
-    /// The approach under way onto what is followed (a plan only).
-    approach: Option<Approach>,
     /// Trajectories received, not yet taken (newest last).
     waiting: VecDeque<Plan>,
     /// The last answered tick and the commands of the two ticks before the next one.
@@ -433,8 +358,6 @@ pub struct CommandStage {
     counters: CommandCounters,
     /// Why the last trajectory was not taken.
     last_rejection: Option<String>,
-    /// The last approach begun, described.
-    last_notice: Option<String>,
     // Reused per answer.
     preview: Vec<JointVector>,
 }
@@ -464,14 +387,12 @@ impl CommandStage {
             max_acceleration: *max_acceleration,
             feedforward,
             following: Following::Nothing,
-            approach: None,
             waiting: VecDeque::new(),
             last_tick: None,
             history: None,
             last_source: None,
             counters: CommandCounters::default(),
             last_rejection: None,
-            last_notice: None,
             preview: Vec::new(),
         };
         stage.bound = stage.guard_bound();
@@ -523,11 +444,6 @@ impl CommandStage {
     /// Why the last trajectory was not taken, once (then cleared).
     pub fn take_rejection(&mut self) -> Option<String> {
         self.last_rejection.take()
-    }
-
-    /// What the stage did that an operator should read (an approach begun), once.
-    pub fn take_notice(&mut self) -> Option<String> {
-        self.last_notice.take()
     }
 
     /// The last answered tick [s].
@@ -612,14 +528,9 @@ impl CommandStage {
     fn desired(&self, t: f64) -> Option<JointVector> {
         match &self.following {
             Following::Nothing => None,
-            Following::Plan(p) => Some(p.sample(t) + self.approach_offset(t)),
+            Following::Plan(p) => Some(p.sample(t)),
             Following::Hold(q) => Some(*q),
         }
-    }
-
-    /// The approach's offset at `t` (zero without one).
-    fn approach_offset(&self, t: f64) -> JointVector {
-        self.approach.map_or(JointVector::zeros(), |a| a.at(t))
     }
 
     /// Eq. (1) at `t` on what the stage follows.
@@ -657,8 +568,7 @@ impl CommandStage {
         // Older ones are superseded.
         self.waiting.drain(..i);
         let own = self.desired(t).unwrap_or(*measured);
-        // An approach under way goes on across the trajectories that follow.
-        let theirs = candidate.sample(t) + self.approach_offset(t);
+        let theirs = candidate.sample(t);
         let gap = (theirs - own).abs().max();
         // From rest the first step is a second difference: the guard's bound. (Not the joint's
         // own limit a_max T0^2: after a hold of a few cycles, when the stage itself was
@@ -667,61 +577,32 @@ impl CommandStage {
         // arm until impedance_trajectory re-synchronised from rest, a stop of half a second
         // for a hiccup of 50 ms.)
         let t0 = self.params.cycle_time;
-        let step = (candidate.sample(t + t0) - candidate.sample(t)).abs();
+        let step = (candidate.sample(t + t0) - theirs).abs();
         let too_fast = (0..N_JOINTS).find(|&j| step[j] > self.bound[j]);
         let at_rest = match &self.following {
             Following::Nothing | Following::Hold(_) => true,
-            Following::Plan(p) => {
-                t >= p.end() + p.stop_time && self.approach.is_none_or(|a| t >= a.end())
-            }
+            Following::Plan(p) => t >= p.end() + p.stop_time,
         };
-        let what = match self.following {
-            Following::Nothing => "measured joint angles",
-            _ => "stage's own command",
-        };
-        match (at_rest, too_fast) {
-            (true, Some(j)) if gap <= self.params.rest_rejoin_tolerance => {
-                self.counters.trajectories_discontinuous += 1;
-                self.last_rejection = Some(format!(
-                    "a trajectory moving where the arm is at rest (joint {j} steps {:.4} rad in \
-                     its first cycle, the guard lets {:.4} rad through from rest): not taken",
-                    step[j], self.bound[j]
-                ));
-            }
-            _ if gap <= self.params.rejoin_tolerance => {
-                self.following = Following::Plan(candidate);
-            }
-            (true, None) if gap <= self.params.rest_rejoin_tolerance => {
-                // At rest, a trajectory at rest nearby: move onto it, rest to rest.
-                // It begins n_d cycles from now: eq. (1)'s preview sees it coming, as it sees a
-                // resumption, so the first command is still where the arm rests.
-                let start = t + self.feedforward.n_d() as f64 * t0;
-                let to = candidate.sample(t);
-                let approach = Approach::new(start, &own, &to, &self.stop_acceleration, t0);
-                self.counters.approaches += 1;
-                self.last_notice = Some(format!(
-                    "the arm rested {gap:.4} rad from a trajectory that starts at rest (the {what}): \
-                     approaching it in {:.3} s, over {:.3} s within {} of the joint limits",
-                    start - t,
-                    approach.duration,
-                    self.params.stop_acceleration_fraction
-                ));
-                self.approach = Some(approach);
-                self.following = Following::Plan(candidate);
-            }
-            _ => {
-                self.counters.trajectories_discontinuous += 1;
-                let tolerance = if at_rest {
-                    self.params.rest_rejoin_tolerance
-                } else {
-                    self.params.rejoin_tolerance
-                };
-                self.last_rejection = Some(format!(
-                    "a trajectory {gap:.4} rad away from the {what} at its first tick (tolerance \
-                     {tolerance} rad{}): not taken",
-                    if at_rest { ", at rest" } else { "" }
-                ));
-            }
+        if let (true, true, Some(j)) = (at_rest, gap <= self.params.rejoin_tolerance, too_fast) {
+            self.counters.trajectories_discontinuous += 1;
+            self.last_rejection = Some(format!(
+                "a trajectory moving where the arm is at rest (joint {j} steps {:.4} rad in its \
+                 first cycle, the guard lets {:.4} rad through from rest): not taken",
+                step[j], self.bound[j]
+            ));
+        } else if gap <= self.params.rejoin_tolerance {
+            self.following = Following::Plan(candidate);
+        } else {
+            self.counters.trajectories_discontinuous += 1;
+            self.last_rejection = Some(format!(
+                "a trajectory {gap:.4} rad away from the {} at its first tick (tolerance {} rad): \
+                 not taken",
+                match self.following {
+                    Following::Nothing => "measured joint angles",
+                    _ => "stage's own command",
+                },
+                self.params.rejoin_tolerance
+            ));
         }
     }
 
@@ -750,7 +631,6 @@ impl CommandStage {
                         self.counters.holds += 1;
                     }
                     self.following = Following::Hold(c);
-                    self.approach = None;
                     self.history = Some([c, c]);
                 }
             } else if let Some([_, c]) = self.history {
@@ -760,9 +640,6 @@ impl CommandStage {
             }
         }
         self.take_trajectory(t, measured);
-        if self.approach.is_some_and(|a| t >= a.end()) {
-            self.approach = None;
-        }
         let raw = self.raw_command(t)?;
         let tol = self.tolerance();
         let source = match &self.following {
@@ -1157,74 +1034,6 @@ mod tests {
                 );
             }
         }
-    }
-
-    #[test]
-    fn after_a_hold_off_the_orientation_the_arm_approaches_a_trajectory_at_rest() {
-        // The failure this guards against: a hold at a command with eq. (1)'s lead in it, then
-        // trajectories re-synchronised from there with the reference orientation, 0.04 to 0.07
-        // rad away in a5 and a6, refused forever.
-        let gains = learned();
-        let mut s = stage_with(&gains);
-        for k in 0..10 {
-            send(&mut s, k);
-            s.answer(tick(k), &motion(tick(k))).unwrap();
-        }
-        let held = s.answer(tick(40), &motion(tick(40))).unwrap();
-        assert_eq!(held.source, Source::Holding);
-        let q = held.command;
-        let times: Vec<f64> = (0..16).map(|i| i as f64 * T0).collect();
-        let target = q + JointVector::new(0.0, 0.0, -0.03, 0.0, 0.04, -0.07);
-        // Beyond rest_rejoin_tolerance: refused, and the reason says so.
-        let far = vec![q + JointVector::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.25); 16];
-        s.on_trajectory(tick(41), &times, &far).unwrap();
-        assert_eq!(s.answer(tick(41), &q).unwrap().source, Source::Holding);
-        let why = s.take_rejection().unwrap();
-        assert!(why.contains("tolerance 0.2 rad, at rest"), "{why}");
-        assert_eq!(s.counters().approaches, 0);
-        // Within it, at rest: approached, rest to rest.
-        let mut commands = vec![q, q];
-        for k in 42..150 {
-            s.on_trajectory(tick(k), &times, &vec![target; 16]).unwrap();
-            let a = s.answer(tick(k), &q).unwrap();
-            assert_ne!(a.source, Source::Holding, "tick {k}");
-            assert!(!a.guarded, "tick {k}: the approach needs no guard");
-            commands.push(a.command);
-        }
-        assert_eq!(s.counters().approaches, 1);
-        let notice = s.take_notice().unwrap();
-        assert!(notice.contains("0.0700 rad"), "{notice}");
-        assert!((commands.last().unwrap() - target).abs().max() < 1e-12);
-        // Each joint within the stop's deceleration (half its limit), as eq. (1) compensates it.
-        let ff = JointFeedforward::new(&gains, &names()).unwrap();
-        let gain_factor = JointVector::from_fn(|j, _| {
-            let sum: f64 = ff.gains().iter().map(|k| k[j]).sum();
-            let abs: f64 = ff.gains().iter().map(|k| k[j].abs()).sum();
-            (1.0 - sum).abs() + abs
-        });
-        let limit = limits().component_mul(&gain_factor) * (0.5 * T0 * T0);
-        let mut peak = JointVector::zeros();
-        for d in second_differences(&commands) {
-            peak = peak.sup(&d.abs());
-        }
-        for j in 0..N_JOINTS {
-            assert!(
-                peak[j] <= limit[j] * (1.0 + 1e-9),
-                "joint {j}: {} > {}",
-                peak[j],
-                limit[j]
-            );
-        }
-        // It really moved the joint that sets the duration (a3: 0.03 rad at 15.7 rad/s^2) at
-        // about that deceleration, not a crawl.
-        let stop = limits()[2] * 0.5 * T0 * T0;
-        assert!(peak[2] > 0.5 * stop, "{} against {stop}", peak[2]);
-        // Afterwards a moving trajectory from there is followed as usual.
-        let moving: Vec<JointVector> = (0..16)
-            .map(|i| target + JointVector::repeat(1e-5 * (i * i) as f64))
-            .collect();
-        s.on_trajectory(tick(150), &times, &moving).unwrap();
-        assert_eq!(s.answer(tick(150), &target).unwrap().source, Source::Fresh);
     }
 
     #[test]

@@ -6,12 +6,13 @@ use nalgebra::{Isometry3, Quaternion as NQuaternion, Translation3, UnitQuaternio
 use ros2_client::builtin_interfaces::Time;
 
 use crate::camera::CameraIntrinsics;
-use crate::image::ImageView;
+use crate::edge::EdgePoint;
+use crate::image::{ImageView, OwnedImage};
 use crate::kinematics::{JointVector, N_JOINTS};
 use crate::ros::msg::{
-    CameraInfo, Duration, Float64MultiArray, Header, Image, JointState, JointTrajectory,
-    JointTrajectoryPoint, MultiArrayDimension, MultiArrayLayout, Path, Point, Pose, PoseStamped,
-    Quaternion,
+    CameraInfo, Duration, EdgeObservation, Float64MultiArray, Header, Image, JointState,
+    JointTrajectory, JointTrajectoryPoint, MultiArrayDimension, MultiArrayLayout, Path, Point,
+    Pose, PoseStamped, Quaternion,
 };
 
 /// A message that cannot be used.
@@ -307,6 +308,76 @@ pub fn pose(p: &Isometry3<f64>) -> Pose {
             z: q.z,
             w: q.w,
         },
+    }
+}
+
+/// The `EdgeObservation` of one image: exposure `stamp`, the camera's frame, the camera pose at
+/// the exposure (the message's default pose when it was not known), the points, and `error`,
+/// why there is no usable edge (then `valid` is false).
+pub fn edge_observation(
+    stamp: Time,
+    frame_id: &str,
+    camera_pose: Option<&Isometry3<f64>>,
+    points: &[EdgePoint],
+    error: Option<&str>,
+) -> EdgeObservation {
+    EdgeObservation {
+        header: Header {
+            stamp,
+            frame_id: frame_id.to_string(),
+        },
+        camera_pose: camera_pose.map(pose).unwrap_or_default(),
+        points: points
+            .iter()
+            .map(|p| Point {
+                x: p.point.x,
+                y: p.point.y,
+                z: p.point.z,
+            })
+            .collect(),
+        pixel_u: points.iter().map(|p| p.u as f32).collect(),
+        pixel_v: points.iter().map(|p| p.v as f32).collect(),
+        valid: error.is_none(),
+        reason: error.unwrap_or_default().to_string(),
+    }
+}
+
+/// The edge points of an observation (base frame; pixels where the message has one per point),
+/// or its `reason` when it is not valid.
+pub fn edge_points(obs: &EdgeObservation) -> Result<Vec<EdgePoint>, String> {
+    if !obs.valid {
+        return Err(obs.reason.clone());
+    }
+    let pixels = obs.pixel_u.len() == obs.points.len() && obs.pixel_v.len() == obs.points.len();
+    Ok(obs
+        .points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| EdgePoint {
+            u: if pixels {
+                f64::from(obs.pixel_u[i])
+            } else {
+                0.0
+            },
+            v: if pixels {
+                f64::from(obs.pixel_v[i])
+            } else {
+                0.0
+            },
+            point: nalgebra::Point3::new(p.x, p.y, p.z),
+        })
+        .collect())
+}
+
+/// The image of a message, owned (its data moved, not copied).
+pub fn owned_image(msg: Image) -> OwnedImage {
+    OwnedImage {
+        width: msg.width,
+        height: msg.height,
+        encoding: msg.encoding,
+        is_bigendian: msg.is_bigendian,
+        step: msg.step,
+        data: msg.data,
     }
 }
 

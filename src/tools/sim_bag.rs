@@ -11,8 +11,8 @@ use crate::bag::{BagError, BagMetadata, BagWriter, BagWriterOptions, ChunkCompre
 use crate::camera::CameraIntrinsics;
 use crate::edge::EdgePoint;
 use crate::kinematics::JointVector;
-use crate::ros::convert::{camera_info, command_message, path, pose, time, JointOrder};
-use crate::ros::msg::{EdgeObservation, Header, Image, Point};
+use crate::ros::convert::{camera_info, command_message, edge_observation, path, time, JointOrder};
+use crate::ros::msg::{Header, Image};
 use crate::ros::topics::{self, CELL_TOPICS};
 use crate::ros::RosMessage;
 use crate::sim::SimObserver;
@@ -129,25 +129,13 @@ impl SimObserver for SimBag<'_> {
         points: &[EdgePoint],
         error: Option<&str>,
     ) {
-        let msg = EdgeObservation {
-            header: Header {
-                stamp: time(exposure),
-                frame_id: self.setup.camera_frame.clone(),
-            },
-            camera_pose: pose(camera_pose),
-            points: points
-                .iter()
-                .map(|p| Point {
-                    x: p.point.x,
-                    y: p.point.y,
-                    z: p.point.z,
-                })
-                .collect(),
-            pixel_u: points.iter().map(|p| p.u as f32).collect(),
-            pixel_v: points.iter().map(|p| p.v as f32).collect(),
-            valid: error.is_none(),
-            reason: error.unwrap_or_default().to_string(),
-        };
+        let msg = edge_observation(
+            time(exposure),
+            &self.setup.camera_frame,
+            Some(camera_pose),
+            points,
+            error,
+        );
         self.write(topics::EDGE, published, published, &msg);
         self.inner
             .edge(exposure, published, camera_pose, points, error);
