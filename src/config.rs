@@ -107,6 +107,19 @@ pub struct ImpedanceTrajectoryConfig {
     pub supervision: SupervisionParams,
 }
 
+/// `joint_feedforward`'s `output` parameter: which ros2_control controller takes the commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CommandOutput {
+    /// `forward_command`: std_msgs/Float64MultiArray on /forward_position_controller/commands
+    /// (a forward_command_controller), one per cycle.
+    ForwardCommand,
+    /// `joint_trajectory`: the compensated trajectory (the cycle's command, then eq. (1) over
+    /// the preview) on /joint_trajectory_controller/joint_trajectory (a
+    /// joint_trajectory_controller).
+    JointTrajectory,
+}
+
 /// `joint_feedforward`: eq. (1), one command per cycle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -116,10 +129,8 @@ pub struct JointFeedforwardConfig {
     /// n_d and gains.<joint>.
     #[serde(flatten)]
     pub gains: FeedforwardGains,
-    /// `forward_command`: std_msgs/Float64MultiArray on /forward_position_controller/commands
-    /// (ros2_control forward_command_controller); `joint_trajectory`: the compensated trajectory
-    /// on /joint_trajectory_controller/joint_trajectory (joint_trajectory_controller).
-    pub output: String,
+    /// Where the commands go.
+    pub output: CommandOutput,
     /// cycle_time, command_deadline, stop_acceleration_fraction, rejoin_tolerance,
     /// max_missed_cycles: the command stage.
     #[serde(flatten)]
@@ -133,7 +144,7 @@ impl Default for JointFeedforwardConfig {
         JointFeedforwardConfig {
             cell: CellParams::default(),
             gains: FeedforwardGains::default(),
-            output: "forward_command".into(),
+            output: CommandOutput::ForwardCommand,
             command: CommandParams::default(),
             joint_state_timeout: 0.1,
         }
@@ -374,12 +385,6 @@ impl NodeConfig for JointFeedforwardConfig {
     fn validate(&self, share: &Path) -> Result<(), String> {
         let cell =
             crate::cell::CellConfig::from_params(&self.cell, share).map_err(|e| e.to_string())?;
-        if !matches!(self.output.as_str(), "forward_command" | "joint_trajectory") {
-            return Err(format!(
-                "output = '{}' must be forward_command or joint_trajectory",
-                self.output
-            ));
-        }
         self.command.validate().map_err(|e| e.to_string())?;
         if !(self.joint_state_timeout.is_finite()
             && self.joint_state_timeout >= self.command.cycle_time
@@ -397,5 +402,29 @@ impl NodeConfig for JointFeedforwardConfig {
 
     fn live(name: &str) -> bool {
         name.starts_with("gains.")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_output_is_one_of_two_controllers_and_a_wrong_one_is_named() {
+        let share = cell::source_share_dir();
+        let c: JointFeedforwardConfig = load(&share, "joint_feedforward", &[], &[]).unwrap();
+        assert_eq!(c.output, CommandOutput::ForwardCommand);
+        let with = |value: &str| {
+            let value = serde_yaml_ng::Value::String(value.into());
+            let (_, file) = wildcard_file(&[("output".to_string(), value)]).unwrap();
+            load_with::<JointFeedforwardConfig>(&share, "joint_feedforward", &[], &[file])
+        };
+        let c = with("joint_trajectory").unwrap();
+        assert_eq!(c.output, CommandOutput::JointTrajectory);
+        let e = with("trajectory").unwrap_err().to_string();
+        assert!(
+            e.contains("`trajectory`") && e.contains("forward_command"),
+            "{e}"
+        );
     }
 }

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use edge_servo::cell::CellConfig;
-use edge_servo::config::JointFeedforwardConfig;
+use edge_servo::config::{CommandOutput, JointFeedforwardConfig};
 use edge_servo::kinematics::JointVector;
 use edge_servo::nodes::diagnostics::Health;
 use edge_servo::nodes::joint_feedforward::{
@@ -68,7 +68,7 @@ fn run() -> Result<()> {
     )?;
     let joints =
         node.subscription::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
-    let trajectory_output = config.output == "joint_trajectory";
+    let trajectory_output = config.output == CommandOutput::JointTrajectory;
     let commands =
         node.publisher::<Float64MultiArray>(topics::COMMANDS, &topics::qos(topics::COMMANDS))?;
     let trajectory_commands = node.publisher::<JointTrajectory>(
