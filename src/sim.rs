@@ -463,7 +463,7 @@ impl<'a> Cell<'a> {
                     None => Ok(obs.points.clone()),
                     Some(e) => Err(e.clone()),
                 };
-                self.trajectory.on_observation(obs.exposure, points);
+                self.trajectory.on_observation(obs.exposure(), points);
             }
             (Part::Trajectory, Msg::JointState { stamp, q, .. }) => {
                 if let Some(out) = self.trajectory.on_joint_state(secs(stamp), &q) {
@@ -609,7 +609,7 @@ impl<'a> Cell<'a> {
             let ready = now + self.processing;
             let pose = obs.camera_pose.unwrap_or_else(Isometry3::identity);
             observer.edge(
-                obs.exposure,
+                obs.exposure(),
                 secs(ready),
                 &pose,
                 &obs.points,

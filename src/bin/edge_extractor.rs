@@ -56,8 +56,9 @@ fn run() -> Result<()> {
                         let stamp = img.header.stamp.to_nanos();
                         trace.event("image", stamp, 0);
                         let frame = img.header.frame_id.clone();
-                        last_image = Some(clock());
-                        extractor.on_image(stamp, &frame, owned_image(img), clock());
+                        let arrived = clock();
+                        last_image = Some(arrived);
+                        extractor.on_image(stamp, &frame, owned_image(img), arrived);
                     }
                 }
                 r = info_stream.next() => {

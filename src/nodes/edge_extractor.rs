@@ -41,10 +41,8 @@ pub const INPUT_TIMEOUT: f64 = 0.5;
 /// The answer to one image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
-    /// The image's stamp: its exposure [s].
-    pub exposure: f64,
-    /// The same stamp [ns], exactly as the image had it (for the answer's header: a reader
-    /// pairs the two by equal stamps).
+    /// The image's stamp, its exposure [ns], exactly as the image had it (for the answer's
+    /// header: a reader pairs the two by equal stamps).
     pub stamp_ns: i64,
     /// The image's frame (the camera's optical frame).
     pub frame_id: String,
@@ -55,6 +53,18 @@ pub struct Observation {
     pub error: Option<String>,
     /// How long the image waited for its pose [s] (on the clock of `arrived`).
     pub waited: f64,
+}
+
+impl Observation {
+    /// The exposure [s].
+    pub fn exposure(&self) -> f64 {
+        seconds(self.stamp_ns)
+    }
+}
+
+/// A stamp [ns] in seconds.
+fn seconds(stamp_ns: i64) -> f64 {
+    stamp_ns as f64 * 1e-9
 }
 
 /// What the extractor did so far, for `/diagnostics`.
@@ -229,7 +239,7 @@ impl ExtractorNode {
                 &self.model,
                 self.camera_frame,
                 &self.history,
-                front.stamp_ns as f64 * 1e-9,
+                seconds(front.stamp_ns),
             );
             let pending = matches!(
                 pose,
@@ -243,7 +253,6 @@ impl ExtractorNode {
             }
             let w = self.waiting.pop_front().expect("front exists");
             let mut obs = Observation {
-                exposure: w.stamp_ns as f64 * 1e-9,
                 stamp_ns: w.stamp_ns,
                 frame_id: w.frame_id,
                 camera_pose: None,
