@@ -238,6 +238,9 @@ fn faults_show_in_diagnostics_and_stop_the_motion_or_the_commands() {
                 "8",
                 "--stop-images-after",
                 "4",
+                // The joint states follow the trajectory (no command stage here): the robot
+                // follows until the images stop, so the supervision does not re-synchronise.
+                "--follow",
             ],
         );
         let it = diag(&seen, "impedance_trajectory");

@@ -74,6 +74,20 @@ def collect_diagnostics(seen):
     return cb
 
 
+def sample(trajectory, t):
+    """The positions of `trajectory` (stamp, [(time_from_start, positions)]) at time `t` [s],
+    linear between points, held before the first and after the last."""
+    stamp, points = trajectory
+    dt = t - stamp
+    if dt <= points[0][0]:
+        return points[0][1]
+    for (ta, qa), (tb, qb) in zip(points, points[1:], strict=False):
+        if dt <= tb:
+            w = (dt - ta) / (tb - ta) if tb > ta else 1.0
+            return [a + w * (b - a) for a, b in zip(qa, qb, strict=True)]
+    return points[-1][1]
+
+
 def feed(args):
     """Publish joint states (12 ms), camera info and edge images (20 ms) as a robot and a camera
     would (`ros2 topic pub`), and echo what the nodes publish (`ros2 topic echo`)."""
@@ -87,10 +101,16 @@ def feed(args):
             "commands": 0, "command": None, "diagnostics": {}, "joint_states_sent": 0,
             "images_sent": 0}
 
+    latest = [None]  # (stamp [s], [(time_from_start [s], positions)]) of the newest trajectory
+
     def on_trajectory(msg):
         seen["trajectories"] += 1
         seen["trajectory_points"] = len(msg.points)
         seen["trajectory_joint_names"] = list(msg.joint_names)
+        if msg.points:
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            latest[0] = (stamp, [(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9,
+                                  list(p.positions)) for p in msg.points])
 
     def on_command(msg):
         seen["commands"] += 1
@@ -110,6 +130,9 @@ def feed(args):
             js = JointState()
             js.header.stamp = stamp_now(node)
             js.name = names
+            if args.follow and latest[0] is not None:
+                # An ideal robot: where the newest trajectory puts the joints at this stamp.
+                q = sample(latest[0], js.header.stamp.sec + js.header.stamp.nanosec * 1e-9)
             js.position = [float(v) for v in q]
             js_pub.publish(js)
             seen["joint_states_sent"] += 1
@@ -262,6 +285,8 @@ def main():
     p.add_argument("--images", default="mono8")
     p.add_argument("--stop-images-after", type=float, default=1e9)
     p.add_argument("--stop-joints-after", type=float, default=1e9)
+    p.add_argument("--follow", action="store_true",
+                   help="joint states follow the desired trajectory (an ideal robot)")
     p = sub.add_parser("watch")
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--nodes", default="")
