@@ -15,29 +15,22 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::ImpedanceTrajectoryConfig;
-use edge_servo::nodes::diagnostics::Health;
-use edge_servo::nodes::impedance_trajectory::{
-    ImpedanceTrajectoryDiagnostics, Supervision, TrajectoryNode,
-};
+use edge_servo::nodes::impedance_trajectory::TrajectoryNode;
 use edge_servo::ros::convert::{edge_points, path, seconds, JointOrder};
 use edge_servo::ros::msg::{EdgeObservation, Header, JointState, JointTrajectory, Path};
 use edge_servo::ros::node::RosNode;
 use edge_servo::ros::timing::Window;
 use edge_servo::ros::topics;
 use edge_servo::tools::trace::Trace;
-use edge_servo::trajectory::Mode;
 use futures::{select, StreamExt};
 
 fn main() -> ExitCode {
     edge_servo::ros::node::main_of("impedance_trajectory", run)
 }
 
-/// Joint states that stopped for this long, after they had come, are an ERROR.
-const INPUT_TIMEOUT: Duration = Duration::from_millis(500);
-
 fn run() -> Result<()> {
     let mut node = RosNode::<ImpedanceTrajectoryConfig>::init("impedance_trajectory")?;
-    let mut config = node.config();
+    let config = node.config();
     let cell = CellConfig::from_params(&config.cell, node.share())?;
     let order = JointOrder::new(cell.model.joint_names());
     let base = config.cell.base_frame.clone();
@@ -62,12 +55,9 @@ fn run() -> Result<()> {
         0.020,
     )?;
     let t0 = config.trajectory.filter.cycle_time;
-    let mut bad_joint_states = 0u64;
-    let mut last_reason = String::new();
     let mut observed_at: Option<Instant> = None;
     let mut last_joint_state: Option<Instant> = None;
     let mut compute = Window::new(1000);
-    let mut reported = None;
     let mut trace = Trace::from_env("impedance_trajectory");
 
     futures::executor::block_on(async {
@@ -81,8 +71,7 @@ fn run() -> Result<()> {
                     let q = match order.joint_state(&msg) {
                         Ok((q, _)) => q,
                         Err(e) => {
-                            bad_joint_states += 1;
-                            last_reason = format!("dropped a joint state: {e}");
+                            state.on_malformed_joint_state(&e.to_string());
                             continue;
                         }
                     };
@@ -122,71 +111,27 @@ fn run() -> Result<()> {
                     node.poll_clock();
                     if let Some(c) = node.poll_config() {
                         match state.set_params(&c.trajectory, &c.prediction, &c.supervision) {
-                            Ok(()) => {
-                                node.info(&format!(
-                                    "parameters changed: method {}, D {:?}, M {:?}",
-                                    c.trajectory.filter.method, c.trajectory.filter.d, c.trajectory.filter.m
-                                ));
-                                config = c;
-                            }
+                            Ok(()) => node.info(&format!(
+                                "parameters changed: method {}, D {:?}, M {:?}",
+                                c.trajectory.filter.method, c.trajectory.filter.d, c.trajectory.filter.m
+                            )),
                             Err(e) => node.warn(&format!("parameters not applied: {e}")),
                         }
                     }
                 }
             }
-            if let Some(why) = state.take_reason() {
-                last_reason = why;
-            }
             // A change of mode is reported at once.
-            let status = (state.mode(), state.supervision());
-            if reported != Some(status) {
+            if state.changed() {
                 node.report_soon();
             }
-            if !node.report_due() {
-                continue;
+            if node.report_due() {
+                let (health, report) = state.diagnostics(
+                    last_joint_state.map(|t| t.elapsed().as_secs_f64()),
+                    observed_at.map(|t| t.elapsed().as_secs_f64()),
+                    compute.percentiles(),
+                );
+                node.report(&health, &report);
             }
-            reported = Some(status);
-            let mode = state.mode();
-            let silent = last_joint_state.map(|t| t.elapsed());
-            let health = Health::cascade(
-                [
-                    (!state.started()).then(|| Health::warn("waiting for joint states")),
-                    silent.filter(|d| *d > INPUT_TIMEOUT).map(|d| {
-                        Health::error(format!(
-                            "joint states stopped {:.1} s ago: not planning",
-                            d.as_secs_f64()
-                        ))
-                    }),
-                    (state.supervision() == Supervision::WaitingForRest).then(|| {
-                        Health::error(format!(
-                            "the robot left the plan; not planning: {last_reason}"
-                        ))
-                    }),
-                    (mode == Mode::Stopping).then(|| {
-                        Health::error(
-                            "edge lost for the whole horizon: stopping along the reference",
-                        )
-                    }),
-                    (mode == Mode::Stopped).then(|| {
-                        Health::error("stopped: no edge ahead; resuming when an image shows it")
-                    }),
-                    (mode == Mode::Resuming).then(|| Health::warn("resuming along the reference")),
-                    (!last_reason.is_empty()).then(|| Health::warn(last_reason.clone())),
-                ],
-                Health::ok("tracking"),
-            );
-            last_reason.clear();
-            let report = ImpedanceTrajectoryDiagnostics {
-                node: *state.counters(),
-                generator: state.trajectory_counters().into(),
-                mode,
-                supervision: state.supervision(),
-                method: config.trajectory.filter.method,
-                joint_states_dropped: bad_joint_states,
-                seconds_since_observation: observed_at.map(|t| t.elapsed().as_secs_f64()),
-                compute_p50_p99_max_us: compute.percentiles(),
-            };
-            node.report(&health, &report);
         }
     });
     drop((edges, joints, trajectories, sensed_paths, desired_paths));

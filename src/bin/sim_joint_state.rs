@@ -5,7 +5,8 @@
 //! (at start: the start pose of the reference motion), as a forward_command_controller does, and
 //! counts the cycle as a missed answer. Malformed commands are dropped and counted. With
 //! `publish_clock` it is the cell's clock: `/clock` every cycle, and when this process is
-//! descheduled its world pauses instead of running the missed cycles at once.
+//! descheduled its world pauses instead of running the missed cycles at once. The cycle is
+//! `edge_servo::nodes::sim_joint_state::SimJointState`; this file keeps the time.
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -13,9 +14,7 @@ use std::time::{Duration, Instant};
 use anyhow::Result;
 use edge_servo::cell::CellConfig;
 use edge_servo::config::SimJointStateConfig;
-use edge_servo::nodes::diagnostics::Health;
-use edge_servo::nodes::sim_joint_state::SimJointStateDiagnostics;
-use edge_servo::robot::SimulatedRobot;
+use edge_servo::nodes::sim_joint_state::SimJointState;
 use edge_servo::ros::convert::{time, JointOrder};
 use edge_servo::ros::msg::{Clock, Float64MultiArray, JointState};
 use edge_servo::ros::node::{sensor_qos_depth, RosNode};
@@ -38,7 +37,7 @@ fn run() -> Result<()> {
     let config = node.config();
     let cell = CellConfig::from_params(&config.cell, node.share())?;
     let order = JointOrder::new(cell.model.joint_names());
-    let mut robot = SimulatedRobot::new(&config.robot, cell.limits.clone(), cell.start)?;
+    let mut robot = SimJointState::new(&config, &cell)?;
     let states =
         node.publisher::<JointState>(topics::JOINT_STATES, &topics::qos(topics::JOINT_STATES))?;
     let commands =
@@ -61,27 +60,18 @@ fn run() -> Result<()> {
         }
     ));
 
-    let mut command = cell.start;
-    let mut state = robot.measure();
-    let (mut received, mut rejected, mut missed, mut since_command) = (0u64, 0u64, 0u64, 0u64);
-    // Cycles since the first command; cycles without a new command while the simulator itself
-    // was a cycle or more behind its schedule (it stalled, and runs the missed cycles at once).
-    let (mut commanded, mut missed_catching_up) = (0u64, 0u64);
-    let mut last_error = String::new();
     let mut wake = PeriodStats::new(period, 2000);
     // How late the robot woke for its cycles, against its schedule [s].
     let mut lateness = Window::new(2000);
+    // From publishing a joint state to the command that answers it being sent [s] (both on this
+    // host's clock: the command's DDS source timestamp).
+    let mut answer_latency = Window::new(2000);
     // The wall time of cycle 0; it moves on by the time the world paused.
     let mut origin = Instant::now();
     let t_start = node.now();
-    let mut k: u64 = 0;
-    let (mut pauses, mut paused) = (0u64, 0.0f64);
-    // From publishing a joint state to the command that answers it being sent [s] (both on this
-    // host's clock: the command's DDS source timestamp), and answers that came a cycle late.
-    let mut answer_latency = Window::new(2000);
-    let mut late_answers = 0u64;
     while node.running() {
         node.poll_clock();
+        let k = robot.cycle();
         let stamp = if node.use_sim_time() && clock.is_none() {
             node.stamp()
         } else {
@@ -90,6 +80,7 @@ fn run() -> Result<()> {
         if let Some(c) = &clock {
             let _ = c.publish(Clock { clock: stamp });
         }
+        let state = robot.state();
         let _ = states.publish(order.to_joint_state(stamp, &state.position, &state.velocity));
         let published = wall_ns();
 
@@ -101,88 +92,32 @@ fn run() -> Result<()> {
         let late = woke.saturating_duration_since(deadline);
         lateness.push(late.as_secs_f64());
         let stalled = late > Duration::from_secs_f64(period);
-        // The cell's clock pauses with this process; without it, the missed cycles run at once.
-        let catching_up = stalled && clock.is_none();
         if stalled && clock.is_some() {
+            // The cell's clock pauses with this process.
             origin += late;
-            pauses += 1;
-            paused += late.as_secs_f64();
+            robot.on_pause(late.as_secs_f64());
         }
-        let mut got = false;
         while let Ok(Some((msg, info))) = commands.take() {
-            match order.command(&msg.data) {
-                Ok(q) => {
-                    command = q;
-                    got = true;
-                    received += 1;
-                    // Sent before this cycle's joint state: the late answer of an earlier one.
-                    match info.source_timestamp().map(|t| t.to_nanos()) {
-                        Some(sent) if sent >= published => {
-                            answer_latency.push((sent - published) as f64 * 1e-9)
-                        }
-                        Some(_) => late_answers += 1,
-                        None => {}
-                    }
-                }
-                Err(e) => {
-                    rejected += 1;
-                    last_error = e.to_string();
+            let command = order.command(&msg.data).map_err(|e| e.to_string());
+            let sent = info.source_timestamp().map(|t| t.to_nanos());
+            if let (Ok(_), Some(sent)) = (&command, sent) {
+                if sent >= published {
+                    answer_latency.push((sent - published) as f64 * 1e-9);
                 }
             }
+            // Sent before this cycle's joint state: the late answer of an earlier one.
+            robot.on_command(command, sent.is_some_and(|s| s < published));
         }
-        if received > 0 {
-            commanded += 1;
-        }
-        if got {
-            since_command = 0;
-        } else if received > 0 {
-            // Held: commanding had started, but no new command came in this cycle.
-            missed += 1;
-            since_command += 1;
-            if catching_up {
-                missed_catching_up += 1;
-            }
-        }
-        state = robot.step(&command);
-        k += 1;
+        // Without the cell's clock, the missed cycles run at once.
+        robot.end_cycle(stalled && clock.is_none());
 
         if node.report_due() {
-            let c = robot.counters();
-            let health = Health::cascade(
-                [
-                    (rejected > 0 && !last_error.is_empty())
-                        .then(|| Health::warn(format!("dropped malformed commands: {last_error}"))),
-                    (received > 0 && since_command > 10).then(|| {
-                        Health::error(format!(
-                            "no command for {since_command} cycles, holding the last one (a real \
-                             controller would stop with a fault)"
-                        ))
-                    }),
-                ],
-                Health::ok("running"),
+            let (health, report) = robot.diagnostics(
+                answer_latency.percentiles(),
+                wake.deviation.percentiles(),
+                lateness.percentiles(),
             );
-            node.report(
-                &health,
-                &SimJointStateDiagnostics {
-                    cycles: k,
-                    cycle_time_s: period,
-                    commands_received: received,
-                    commands_rejected: rejected,
-                    cycles_commanded: commanded,
-                    cycles_without_command: missed,
-                    cycles_without_command_catching_up: missed_catching_up,
-                    late_answers,
-                    answer_latency_p50_p99_max_us: answer_latency.percentiles(),
-                    world_pauses: pauses,
-                    world_paused_s: (paused * 1e3).round() / 1e3,
-                    wake_deviation_p50_p99_max_us: wake.deviation.percentiles(),
-                    wake_lateness_p50_p99_max_us: lateness.percentiles(),
-                    accel_saturation_steps: c.acceleration,
-                    velocity_saturation_steps: c.velocity,
-                    position_limit_steps: c.position,
-                },
-            );
-            last_error.clear();
+            node.report(&health, &report);
         }
     }
     node.shutdown()

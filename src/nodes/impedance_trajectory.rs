@@ -19,12 +19,16 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::diagnostics::{Health, Percentiles};
 use crate::cell::CellConfig;
 use crate::edge::{EdgePoint, PredictionParams};
 use crate::kinematics::JointVector;
 use crate::trajectory::{
     CycleOutput, Mode, TrajectoryCounters, TrajectoryError, TrajectoryGenerator, TrajectoryParams,
 };
+
+/// Joint states that stopped for this long, after they had come, are an ERROR [s].
+pub const INPUT_TIMEOUT: f64 = 0.5;
 
 /// Parameters of the supervision (`impedance_trajectory`'s parameters of the same names).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -90,7 +94,7 @@ pub struct ImpedanceTrajectoryDiagnostics {
     #[serde(with = "super::diagnostics::seconds_or_dash")]
     pub seconds_since_observation: Option<f64>,
     /// Planning one cycle.
-    pub compute_p50_p99_max_us: super::diagnostics::Percentiles,
+    pub compute_p50_p99_max_us: Percentiles,
 }
 
 /// The generator's [`TrajectoryCounters`] but the two the node counts itself.
@@ -164,8 +168,12 @@ pub struct TrajectoryNode {
     last_stamp: Option<f64>,
     last_measured: Option<JointVector>,
     counters: TrajectoryNodeCounters,
+    /// Malformed joint states, dropped.
+    joint_states_dropped: u64,
     /// Why the last problem happened, for diagnostics (taken once).
     last_reason: Option<String>,
+    /// Mode and supervision as last reported.
+    reported: Option<(Mode, Supervision)>,
     xs: Vec<Option<f64>>,
 }
 
@@ -197,7 +205,9 @@ impl TrajectoryNode {
             last_stamp: None,
             last_measured: None,
             counters: TrajectoryNodeCounters::default(),
+            joint_states_dropped: 0,
             last_reason: None,
+            reported: None,
             xs: Vec::new(),
         })
     }
@@ -247,9 +257,66 @@ impl TrajectoryNode {
         self.newest_exposure
     }
 
-    /// Why the last problem happened, once (then cleared).
-    pub fn take_reason(&mut self) -> Option<String> {
-        self.last_reason.take()
+    /// A joint state that could not be read (`why`): dropped and counted.
+    pub fn on_malformed_joint_state(&mut self, why: &str) {
+        self.joint_states_dropped += 1;
+        self.last_reason = Some(format!("dropped a joint state: {why}"));
+    }
+
+    /// Whether the mode or the supervision changed since the last report (reported at once).
+    pub fn changed(&self) -> bool {
+        self.reported != Some((self.mode(), self.state))
+    }
+
+    /// The report: the health (the first that applies of: no joint states yet, joint states
+    /// that stopped [`INPUT_TIMEOUT`] ago, the robot off the plan, the stop, at rest, resuming,
+    /// a problem since the last report, which is reported once) and the counters.
+    /// `joint_states_silent` and `since_observation` are the times since the last joint state
+    /// and the last observation arrived [s] (None before the first), `compute` the time to plan
+    /// one cycle.
+    pub fn diagnostics(
+        &mut self,
+        joint_states_silent: Option<f64>,
+        since_observation: Option<f64>,
+        compute: Percentiles,
+    ) -> (Health, ImpedanceTrajectoryDiagnostics) {
+        let mode = self.mode();
+        self.reported = Some((mode, self.state));
+        let reason = self.last_reason.take();
+        let health = Health::cascade(
+            [
+                (!self.started()).then(|| Health::warn("waiting for joint states")),
+                joint_states_silent.filter(|d| *d > INPUT_TIMEOUT).map(|d| {
+                    Health::error(format!("joint states stopped {d:.1} s ago: not planning"))
+                }),
+                (self.state == Supervision::WaitingForRest).then(|| {
+                    Health::error(format!(
+                        "the robot left the plan; not planning: {}",
+                        reason.as_deref().unwrap_or("")
+                    ))
+                }),
+                (mode == Mode::Stopping).then(|| {
+                    Health::error("edge lost for the whole horizon: stopping along the reference")
+                }),
+                (mode == Mode::Stopped).then(|| {
+                    Health::error("stopped: no edge ahead; resuming when an image shows it")
+                }),
+                (mode == Mode::Resuming).then(|| Health::warn("resuming along the reference")),
+                reason.clone().map(Health::warn),
+            ],
+            Health::ok("tracking"),
+        );
+        let report = ImpedanceTrajectoryDiagnostics {
+            node: self.counters,
+            generator: self.generator.counters().into(),
+            mode,
+            supervision: self.state,
+            method: self.generator.params().filter.method,
+            joint_states_dropped: self.joint_states_dropped,
+            seconds_since_observation: since_observation,
+            compute_p50_p99_max_us: compute,
+        };
+        (health, report)
     }
 
     /// Steps sampled beyond the horizon: those until the next image, plus two.
@@ -355,5 +422,83 @@ impl TrajectoryNode {
         self.state = Supervision::WaitingForRest;
         self.still = 0;
         self.last_reason = Some(format!("{why}; waiting for it to come to rest"));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ImpedanceTrajectoryConfig;
+    use crate::nodes::diagnostics::Level;
+
+    fn node() -> (TrajectoryNode, JointVector) {
+        let share = crate::cell::source_share_dir();
+        let cell = CellConfig::from_share_dir(&share).unwrap();
+        let c: ImpedanceTrajectoryConfig =
+            crate::config::load(&share, "impedance_trajectory", &[], &[]).unwrap();
+        let node =
+            TrajectoryNode::new(&c.trajectory, &c.prediction, &c.supervision, &cell, 0.02).unwrap();
+        (node, cell.start)
+    }
+
+    fn report(n: &mut TrajectoryNode, silent: f64) -> (Level, String) {
+        let (h, _) = n.diagnostics(Some(silent), None, Percentiles(None));
+        (h.level, h.message)
+    }
+
+    #[test]
+    fn an_arm_off_the_plan_stops_the_planning_until_it_rests_then_it_plans_from_there() {
+        let (mut n, q) = node();
+        let (h, _) = n.diagnostics(None, None, Percentiles(None));
+        assert_eq!(h.message, "waiting for joint states");
+        assert!(n.on_joint_state(1.0, &q).is_some());
+        // The arm is 0.1 rad off in a1: tens of mm from the plan.
+        let mut off = q;
+        off[0] += 0.1;
+        assert_eq!(n.on_joint_state(1.012, &off), None);
+        assert_eq!(n.supervision(), Supervision::WaitingForRest);
+        assert!(n.changed());
+        let (level, message) = report(&mut n, 0.0);
+        assert_eq!(level, Level::Error);
+        assert!(
+            message.starts_with("the robot left the plan; not planning: the tool is"),
+            "{message}"
+        );
+        assert!(!n.changed());
+        // At rest for rest_cycles (5) cycles: planned again, from the arm's angles.
+        let planned: Vec<bool> = (2..8)
+            .map(|k| n.on_joint_state(1.0 + 0.012 * k as f64, &off).is_some())
+            .collect();
+        assert_eq!(planned, [false, false, false, false, true, true]);
+        assert_eq!(n.supervision(), Supervision::Planning);
+        let (_, d) = n.diagnostics(Some(0.0), None, Percentiles(None));
+        assert_eq!((d.node.divergences, d.generator.resyncs), (1, 1));
+        // The cycle it left the plan, four moving or not yet at rest long enough, the last.
+        assert_eq!(d.node.cycles_waiting_for_rest, 6);
+    }
+
+    #[test]
+    fn malformed_joint_states_are_counted_and_reported_once_and_silence_is_an_error() {
+        let (mut n, q) = node();
+        n.on_joint_state(1.0, &q).unwrap();
+        report(&mut n, 0.0);
+        n.on_malformed_joint_state("position has 5 values for 6 joints");
+        let (h, d) = n.diagnostics(Some(0.0), None, Percentiles(None));
+        assert_eq!(d.joint_states_dropped, 1);
+        assert_eq!(h.level, Level::Warn);
+        assert_eq!(
+            h.message,
+            "dropped a joint state: position has 5 values for 6 joints"
+        );
+        let (h, _) = n.diagnostics(Some(0.0), None, Percentiles(None));
+        assert_ne!(h.level, Level::Warn, "reported once: {h:?}");
+        let (h, _) = n.diagnostics(Some(0.6), None, Percentiles(None));
+        assert_eq!(
+            (h.level, h.message.as_str()),
+            (Level::Error, "joint states stopped 0.6 s ago: not planning")
+        );
+        // An old joint state is counted, not planned.
+        assert_eq!(n.on_joint_state(0.5, &q), None);
+        assert_eq!(n.counters().joint_states_out_of_order, 1);
     }
 }

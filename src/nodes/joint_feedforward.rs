@@ -66,6 +66,9 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+use super::diagnostics::{Health, Percentiles};
+use crate::cell::CellConfig;
+use crate::config::{CommandOutput, JointFeedforwardConfig};
 use crate::feedforward::{FeedforwardError, FeedforwardGains, JointFeedforward};
 use crate::kinematics::{JointVector, N_JOINTS};
 
@@ -797,6 +800,337 @@ impl CyclePhase {
     }
 }
 
+/// A joint state waiting for its answer.
+#[derive(Debug, Clone, Copy)]
+struct Tick {
+    stamp_ns: i64,
+    measured: JointVector,
+    /// When the robot's cycle of this tick began, on the node's clock [s].
+    began: f64,
+}
+
+/// A command to publish: the tick it answers (its stamp [ns]), the stage's answer, and with
+/// `output: joint_trajectory` the compensated trajectory from it (n_d + 1 points at cycle
+/// spacing).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    pub stamp_ns: i64,
+    pub answer: Answer,
+    pub trajectory: Option<Vec<JointVector>>,
+}
+
+/// How a joint state came: its DDS source timestamp (when the robot published it, on the
+/// robot's wall clock) and this process's wall clock when it arrived [ns since the epoch].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Arrival {
+    pub source_ns: i64,
+    pub wall_ns: i64,
+}
+
+/// The node's own counts, beside the stage's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct NodeCounters {
+    trajectories_dropped: u64,
+    joint_states_dropped: u64,
+    ticks_superseded: u64,
+    ticks_past: u64,
+}
+
+/// `joint_feedforward` without the middleware: the [`CommandStage`] and when each tick is
+/// answered. A tick (joint state) is answered at once when the trajectory planned for it is
+/// here, else as soon as that trajectory arrives, else `command_deadline` after the robot's
+/// cycle of the tick began (from the preview, [`CyclePhase`]). Joint states that waited behind
+/// a newer one are past (the robot took no command for them): only the newest is answered, and
+/// the stage sees the gap. Times `now` are the node's monotonic clock [s]; stamps are the
+/// cell's. It also keeps what the node reports: the health cascade and the counters.
+#[derive(Debug, Clone)]
+pub struct FeedforwardNode {
+    stage: CommandStage,
+    output: CommandOutput,
+    n_d: usize,
+    deadline: f64,
+    joint_state_timeout: f64,
+    pending: Option<Tick>,
+    phase: CyclePhase,
+    counters: NodeCounters,
+    last_joint_state: Option<f64>,
+    last_fresh: Option<f64>,
+    /// The last problem since the last report, and one to log once (a new rejection).
+    last_reason: String,
+    warning: Option<String>,
+    /// What the last report said: source, joint states stale, holds.
+    reported: (Option<Source>, bool, u64),
+    /// Holds already reported: a hold after this process itself stalled can end at the very
+    /// next tick (a trajectory from the held position is already waiting), so it is reported
+    /// as an event, at once and once, not only while it lasts.
+    holds_reported: u64,
+    /// Ticks unanswered as of the last report (a stall's gap may reach the stage in parts, as
+    /// RustDDS hands over the backlog).
+    missed_reported: u64,
+}
+
+impl FeedforwardNode {
+    /// The node of `config` for the cell's robot (its joints and acceleration limits).
+    pub fn new(config: &JointFeedforwardConfig, cell: &CellConfig) -> Result<Self, CommandError> {
+        let names = cell.model.joint_names();
+        let stage = CommandStage::new(
+            &config.command,
+            &config.gains,
+            &names,
+            &cell.limits.max_acceleration,
+        )?;
+        Ok(FeedforwardNode {
+            stage,
+            output: config.output,
+            n_d: config.gains.n_d,
+            deadline: config.command.command_deadline,
+            joint_state_timeout: config.joint_state_timeout,
+            pending: None,
+            phase: CyclePhase::new(16),
+            counters: NodeCounters::default(),
+            last_joint_state: None,
+            last_fresh: None,
+            last_reason: String::new(),
+            warning: None,
+            reported: (None, false, 0),
+            holds_reported: 0,
+            missed_reported: 0,
+        })
+    }
+
+    pub fn stage(&self) -> &CommandStage {
+        &self.stage
+    }
+
+    /// New gains of eq. (1) (a live parameter change) for the joints `names`.
+    pub fn set_gains(
+        &mut self,
+        gains: &FeedforwardGains,
+        names: &[String],
+    ) -> Result<(), CommandError> {
+        self.stage.set_gains(gains, names)?;
+        self.n_d = gains.n_d;
+        Ok(())
+    }
+
+    /// A problem to log, once (a trajectory refused for a new reason).
+    pub fn take_warning(&mut self) -> Option<String> {
+        self.warning.take()
+    }
+
+    /// When the pending tick's deadline falls [s, node clock], if a tick is pending.
+    pub fn wake_at(&self) -> Option<f64> {
+        self.pending.map(|p| p.began + self.deadline)
+    }
+
+    /// The joint state stamped `stamp_ns` with the measured angles `q` (or why it was
+    /// malformed: dropped and counted), the newest of `past + 1` that waited (the others are
+    /// past). `arrival`, when the clocks agree within a cycle, dates the robot's cycle: a joint
+    /// state published late is answered at once.
+    pub fn on_joint_state(
+        &mut self,
+        now: f64,
+        stamp_ns: i64,
+        q: Result<JointVector, String>,
+        past: u64,
+        arrival: Option<Arrival>,
+    ) -> Option<Reply> {
+        self.counters.ticks_past += past;
+        let q = match q {
+            Ok(q) => q,
+            Err(e) => {
+                self.counters.joint_states_dropped += 1;
+                self.last_reason = format!("dropped a joint state: {e}");
+                return None;
+            }
+        };
+        self.last_joint_state = Some(now);
+        // A newer tick before the answer of the last one: that one is past (the robot took no
+        // command for it), answer the new one.
+        if self.pending.is_some() {
+            self.counters.ticks_superseded += 1;
+        }
+        // The deadline counts from when the robot published the joint state, and from when its
+        // cycle began: a robot that woke late for this tick still runs its next cycle on time.
+        let cycle = self.stage.params().cycle_time;
+        let since_cycle = arrival
+            .map(|a| {
+                let late = self.phase.lateness(stamp_ns, a.source_ns);
+                (a.wall_ns - a.source_ns + late) as f64 * 1e-9
+            })
+            .filter(|d| (0.0..cycle).contains(d))
+            .unwrap_or(0.0);
+        let tick = Tick {
+            stamp_ns,
+            measured: q,
+            began: now - since_cycle,
+        };
+        self.pending = None;
+        if self.stage.has_fresh(stamp_ns as f64 * 1e-9) {
+            self.answer(now, tick)
+        } else {
+            self.pending = Some(tick);
+            self.poll(now)
+        }
+    }
+
+    /// A desired trajectory: header stamp [s], each point's time_from_start [s] and its joint
+    /// angles (or why they could not be read: dropped and counted). Answers the pending tick
+    /// when this is its trajectory.
+    pub fn on_trajectory(
+        &mut self,
+        now: f64,
+        stamp: f64,
+        time_from_start: &[f64],
+        points: Result<Vec<JointVector>, String>,
+    ) -> Option<Reply> {
+        let taken = points.and_then(|points| {
+            self.stage
+                .on_trajectory(stamp, time_from_start, &points)
+                .map_err(|e| e.to_string())
+        });
+        if let Err(e) = taken {
+            self.counters.trajectories_dropped += 1;
+            self.last_reason = format!("dropped a trajectory: {e}");
+            return None;
+        }
+        self.note_rejection();
+        if let Some(tick) = self
+            .pending
+            .take_if(|p| self.stage.has_fresh(p.stamp_ns as f64 * 1e-9))
+        {
+            return self.answer(now, tick);
+        }
+        self.poll(now)
+    }
+
+    /// The pending tick's answer from the preview, once its deadline has passed.
+    pub fn poll(&mut self, now: f64) -> Option<Reply> {
+        let deadline = self.deadline;
+        let tick = self.pending.take_if(|p| now >= p.began + deadline)?;
+        self.answer(now, tick)
+    }
+
+    fn answer(&mut self, now: f64, tick: Tick) -> Option<Reply> {
+        let t = tick.stamp_ns as f64 * 1e-9;
+        let answer = self.stage.answer(t, &tick.measured);
+        self.note_rejection();
+        let answer = answer?;
+        if answer.source == Source::Fresh {
+            self.last_fresh = Some(now);
+        }
+        let trajectory = (self.output == CommandOutput::JointTrajectory)
+            .then(|| self.stage.compensated(t, &answer.command));
+        Some(Reply {
+            stamp_ns: tick.stamp_ns,
+            answer,
+            trajectory,
+        })
+    }
+
+    /// A trajectory the stage refused for a new reason is logged once.
+    fn note_rejection(&mut self) {
+        if let Some(why) = self.stage.take_rejection() {
+            if why != self.last_reason {
+                self.warning = Some(why.clone());
+            }
+            self.last_reason = why;
+        }
+    }
+
+    fn status(&self, now: f64) -> (Option<Source>, bool, u64) {
+        let stale = self
+            .last_joint_state
+            .is_some_and(|t| now - t > self.joint_state_timeout);
+        (self.stage.last_source(), stale, self.stage.counters().holds)
+    }
+
+    /// Whether what the node would report changed since the last report (where the commands
+    /// come from, joint states coming or not, a new hold): reported at once.
+    pub fn changed(&self, now: f64) -> bool {
+        self.status(now) != self.reported
+    }
+
+    /// The report: the health (the first that applies of: no joint states yet, joint states
+    /// stopped `joint_state_timeout` ago, no trajectory yet, the controlled stop, at rest, a
+    /// hold, bridging, a problem since the last report) and the counters. `command_period` is
+    /// the deviation of the period between published commands from the cycle time.
+    pub fn diagnostics(
+        &mut self,
+        now: f64,
+        command_period: Percentiles,
+    ) -> (Health, JointFeedforwardDiagnostics) {
+        self.reported = self.status(now);
+        let counters = *self.stage.counters();
+        let since_fresh = self
+            .last_fresh
+            .map_or("no trajectory yet".to_string(), |t| {
+                format!("no fresh trajectory for {:.0} ms", 1e3 * (now - t))
+            });
+        let unanswered = counters.missed - self.missed_reported;
+        let source = self.stage.last_source();
+        let silent = self.last_joint_state.map(|t| now - t);
+        let reason = std::mem::take(&mut self.last_reason);
+        let health = Health::cascade(
+            [
+                silent
+                    .is_none()
+                    .then(|| Health::warn("waiting for joint states")),
+                silent.filter(|d| *d > self.joint_state_timeout).map(|d| {
+                    Health::error(format!("joint states stopped {d:.1} s ago: not commanding"))
+                }),
+                source.is_none().then(|| {
+                    Health::warn(format!(
+                        "waiting for a trajectory that starts at the robot's position ({})",
+                        if reason.is_empty() {
+                            "none yet"
+                        } else {
+                            &reason
+                        }
+                    ))
+                }),
+                (source == Some(Source::Stopping)).then(|| {
+                    Health::error(format!(
+                        "{since_fresh}: the preview ran out, stopping the arm within its limits"
+                    ))
+                }),
+                (source == Some(Source::Stopped))
+                    .then(|| Health::error(format!("{since_fresh}: stopped at rest"))),
+                (source == Some(Source::Holding)).then(|| {
+                    Health::error(format!(
+                        "holding the robot's last command ({unanswered} cycles unanswered \
+                         since the last report), until a trajectory from there arrives"
+                    ))
+                }),
+                (counters.holds > self.holds_reported).then(|| {
+                    Health::error(format!(
+                        "held the robot's last command ({unanswered} cycles unanswered since \
+                         the last report: this node did not run), then took a trajectory \
+                         from there"
+                    ))
+                }),
+                (source == Some(Source::Bridged))
+                    .then(|| Health::warn(format!("{since_fresh}: bridging from the preview"))),
+                (!reason.is_empty()).then(|| Health::warn(reason.clone())),
+            ],
+            Health::ok("commanding"),
+        );
+        self.holds_reported = counters.holds;
+        self.missed_reported = counters.missed;
+        let report = JointFeedforwardDiagnostics {
+            counters,
+            trajectories_dropped: self.counters.trajectories_dropped,
+            joint_states_dropped: self.counters.joint_states_dropped,
+            ticks_superseded: self.counters.ticks_superseded,
+            ticks_past: self.counters.ticks_past,
+            n_d: self.n_d,
+            guard_bound_radps2: self.stage.guard_bound_acceleration().into(),
+            command_period_deviation_p50_p99_max_us: command_period,
+        };
+        (health, report)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1218,5 +1552,161 @@ mod tests {
         assert_eq!(phase.lateness(72, 1573), 1);
         assert_eq!(phase.lateness(84, 1584), 0);
         assert_eq!(phase.lateness(96, 1598), 2);
+    }
+}
+
+#[cfg(test)]
+mod node_tests {
+    use super::*;
+    use crate::nodes::diagnostics::Level;
+
+    const T0: f64 = 0.012;
+
+    fn node(output: CommandOutput) -> (FeedforwardNode, JointVector) {
+        let share = crate::cell::source_share_dir();
+        let cell = CellConfig::from_share_dir(&share).unwrap();
+        let mut config: JointFeedforwardConfig =
+            crate::config::load(&share, "joint_feedforward", &[], &[]).unwrap();
+        config.output = output;
+        (FeedforwardNode::new(&config, &cell).unwrap(), cell.start)
+    }
+
+    /// Tick k's stamp [ns] (1 s + k cycles).
+    fn tick(k: i64) -> i64 {
+        1_000_000_000 + k * 12_000_000
+    }
+
+    /// A trajectory stamped at tick k that keeps the arm at `q` (16 points).
+    fn at_rest(node: &mut FeedforwardNode, now: f64, k: i64, q: JointVector) -> Option<Reply> {
+        let times: Vec<f64> = (0..16).map(|i| i as f64 * T0).collect();
+        node.on_trajectory(now, tick(k) as f64 * 1e-9, &times, Ok(vec![q; 16]))
+    }
+
+    #[test]
+    fn a_tick_is_answered_with_its_trajectory_or_from_the_preview_at_its_deadline() {
+        let (mut n, q) = node(CommandOutput::ForwardCommand);
+        let deadline = n.stage().params().command_deadline;
+        // Its trajectory first: the tick is answered as it comes.
+        assert_eq!(at_rest(&mut n, 0.0, 0, q), None);
+        let r = n.on_joint_state(0.001, tick(0), Ok(q), 0, None).unwrap();
+        assert_eq!((r.stamp_ns, r.answer.source), (tick(0), Source::Fresh));
+        assert_eq!(r.trajectory, None);
+        assert_eq!(n.wake_at(), None);
+        // No trajectory for tick 1: it waits for its deadline, then comes from the preview.
+        assert_eq!(n.on_joint_state(0.012, tick(1), Ok(q), 0, None), None);
+        assert_eq!(n.wake_at(), Some(0.012 + deadline));
+        assert_eq!(n.poll(0.012 + deadline - 1e-4), None);
+        let r = n.poll(0.012 + deadline).unwrap();
+        assert_eq!((r.stamp_ns, r.answer.source), (tick(1), Source::Bridged));
+        assert_eq!(n.poll(0.1), None, "a tick is answered once");
+        // Tick 2's trajectory comes after the tick, before the deadline: answered on arrival.
+        assert_eq!(n.on_joint_state(0.024, tick(2), Ok(q), 0, None), None);
+        let r = at_rest(&mut n, 0.026, 2, q).unwrap();
+        assert_eq!((r.stamp_ns, r.answer.source), (tick(2), Source::Fresh));
+        // A newer tick before tick 3's answer: tick 3 is past, tick 4 is answered.
+        assert_eq!(n.on_joint_state(0.036, tick(3), Ok(q), 0, None), None);
+        assert_eq!(n.on_joint_state(0.037, tick(4), Ok(q), 2, None), None);
+        let r = n.poll(0.037 + deadline).unwrap();
+        assert_eq!(r.stamp_ns, tick(4));
+        let (_, d) = n.diagnostics(0.05, Percentiles(None));
+        assert_eq!((d.ticks_superseded, d.ticks_past), (1, 2));
+        assert_eq!(d.counters.missed, 1);
+        assert_eq!(d.counters.commands, 4);
+    }
+
+    #[test]
+    fn a_joint_state_published_late_is_answered_at_once_from_the_preview() {
+        let (mut n, q) = node(CommandOutput::ForwardCommand);
+        let deadline = n.stage().params().command_deadline;
+        at_rest(&mut n, 0.0, 0, q);
+        // Robot cycles at tick stamp + 1 ms on the wall clock; it publishes 1 ms into them,
+        // the node gets them 0.1 ms later.
+        let wall = |k: i64, late_ns: i64| Arrival {
+            source_ns: tick(k) + 1_000_000 + late_ns,
+            wall_ns: tick(k) + 1_100_000 + late_ns,
+        };
+        n.on_joint_state(0.0, tick(0), Ok(q), 0, Some(wall(0, 0)))
+            .unwrap();
+        assert_eq!(
+            n.on_joint_state(0.012, tick(1), Ok(q), 0, Some(wall(1, 0))),
+            None
+        );
+        assert!((n.wake_at().unwrap() - (0.012 - 0.0001 + deadline)).abs() < 1e-9);
+        n.poll(1.0).unwrap();
+        // Tick 2 published 5.95 ms late: its cycle began 6.05 ms ago, past the 6 ms deadline.
+        let r = n.on_joint_state(0.03, tick(2), Ok(q), 0, Some(wall(2, 5_950_000)));
+        assert_eq!(r.unwrap().answer.source, Source::Bridged);
+    }
+
+    #[test]
+    fn malformed_input_is_counted_and_reported_once_and_stopped_joint_states_are_an_error() {
+        let (mut n, q) = node(CommandOutput::ForwardCommand);
+        let (h, _) = n.diagnostics(0.0, Percentiles(None));
+        assert_eq!(
+            (h.level, h.message.as_str()),
+            (Level::Warn, "waiting for joint states")
+        );
+        assert_eq!(
+            n.on_joint_state(0.0, tick(0), Err("7 names for 6 joints".into()), 0, None),
+            None
+        );
+        at_rest(&mut n, 0.0, 0, q);
+        n.on_joint_state(0.001, tick(0), Ok(q), 0, None).unwrap();
+        let times: Vec<f64> = (0..16).map(|i| i as f64 * T0).collect();
+        let bad = n.on_trajectory(0.002, 1.012, &times, Err("point 3: NaN".into()));
+        assert_eq!(bad, None);
+        let (h, d) = n.diagnostics(0.01, Percentiles(None));
+        assert_eq!(h.level, Level::Warn);
+        assert!(
+            h.message.contains("dropped a trajectory: point 3: NaN"),
+            "{h:?}"
+        );
+        assert_eq!((d.joint_states_dropped, d.trajectories_dropped), (1, 1));
+        // Reported once; then what the stage does.
+        let (h, _) = n.diagnostics(0.02, Percentiles(None));
+        assert_eq!((h.level, h.message.as_str()), (Level::Ok, "commanding"));
+        assert!(!n.changed(0.05));
+        // Joint states stop for longer than joint_state_timeout (0.1 s): reported at once.
+        assert!(n.changed(0.2));
+        let (h, _) = n.diagnostics(0.2, Percentiles(None));
+        assert_eq!(h.level, Level::Error);
+        assert!(
+            h.message.contains("joint states stopped 0.2 s ago"),
+            "{h:?}"
+        );
+        assert!(!n.changed(0.3));
+    }
+
+    #[test]
+    fn a_hold_is_reported_even_when_it_ended_before_the_report() {
+        let (mut n, q) = node(CommandOutput::ForwardCommand);
+        at_rest(&mut n, 0.0, 0, q);
+        n.on_joint_state(0.0, tick(0), Ok(q), 0, None).unwrap();
+        at_rest(&mut n, 0.0, 1, q);
+        n.on_joint_state(0.012, tick(1), Ok(q), 0, None).unwrap();
+        n.diagnostics(0.02, Percentiles(None));
+        // The node stalled for 30 ticks; a trajectory from the held position is waiting.
+        at_rest(&mut n, 0.4, 31, q);
+        let r = n.on_joint_state(0.4, tick(31), Ok(q), 0, None).unwrap();
+        assert_eq!(r.answer.missed, 29);
+        assert!(n.changed(0.4));
+        let (h, _) = n.diagnostics(0.4, Percentiles(None));
+        assert_eq!(h.level, Level::Error, "{h:?}");
+        assert!(h.message.contains("29 cycles unanswered"), "{h:?}");
+        let (h, _) = n.diagnostics(0.5, Percentiles(None));
+        assert_ne!(h.level, Level::Error, "a hold is reported once: {h:?}");
+    }
+
+    #[test]
+    fn with_joint_trajectory_output_the_reply_is_the_compensated_preview() {
+        let (mut n, q) = node(CommandOutput::JointTrajectory);
+        at_rest(&mut n, 0.0, 0, q);
+        let r = n.on_joint_state(0.0, tick(0), Ok(q), 0, None).unwrap();
+        let points = r.trajectory.unwrap();
+        assert_eq!(
+            points.len(),
+            n.diagnostics(0.0, Percentiles(None)).1.n_d + 1
+        );
+        assert!((points[0] - r.answer.command).abs().max() < 1e-12);
     }
 }

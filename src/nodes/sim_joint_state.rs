@@ -1,10 +1,16 @@
-//! `sim_joint_state`'s report on `/diagnostics`. The simulated arm itself is [`crate::robot`];
-//! the node's loop (one cycle: publish the joint state, wait for the cycle's end, take the
-//! newest command, step the arm) is in `src/bin/sim_joint_state.rs`.
+//! `sim_joint_state` without the middleware: the simulated robot's cycle. Each cycle publishes
+//! the arm's joint state, takes the newest command that arrived before the cycle ends (without
+//! one it holds the last, as a ros2_control forward_command_controller does: at start the start
+//! pose of the reference motion) and steps the arm ([`crate::robot`]). The clock of the cell
+//! and the sleeping are the binary's; this keeps the counts and the report.
 
 use serde::{Deserialize, Serialize};
 
-use super::diagnostics::Percentiles;
+use super::diagnostics::{Health, Percentiles};
+use crate::cell::CellConfig;
+use crate::config::SimJointStateConfig;
+use crate::kinematics::JointVector;
+use crate::robot::{RobotError, RobotState, SimulatedRobot};
 
 /// What the simulated robot reports once a second (counts since it started). Fields an older
 /// version did not report read as zero (bags of earlier runs stay readable).
@@ -39,4 +45,208 @@ pub struct SimJointStateDiagnostics {
     pub accel_saturation_steps: [u64; 6],
     pub velocity_saturation_steps: [u64; 6],
     pub position_limit_steps: [u64; 6],
+}
+
+/// Cycles without a command, after commanding had started, beyond which the report is an ERROR.
+pub const HOLD_ERROR_CYCLES: u64 = 10;
+
+/// The simulated robot's cycles.
+#[derive(Debug, Clone)]
+pub struct SimJointState {
+    robot: SimulatedRobot,
+    command: JointVector,
+    state: RobotState,
+    /// A command came in this cycle.
+    got: bool,
+    since_command: u64,
+    counts: SimJointStateDiagnostics,
+    last_error: String,
+}
+
+impl SimJointState {
+    /// The arm of `config` at rest at the start of the cell's reference motion.
+    pub fn new(config: &SimJointStateConfig, cell: &CellConfig) -> Result<Self, RobotError> {
+        let mut robot = SimulatedRobot::new(&config.robot, cell.limits.clone(), cell.start)?;
+        let state = robot.measure();
+        Ok(SimJointState {
+            robot,
+            command: cell.start,
+            state,
+            got: false,
+            since_command: 0,
+            counts: SimJointStateDiagnostics {
+                cycle_time_s: config.robot.cycle_time,
+                ..Default::default()
+            },
+            last_error: String::new(),
+        })
+    }
+
+    /// Cycles run so far (the index of the cycle whose joint state is [`Self::state`]).
+    pub fn cycle(&self) -> u64 {
+        self.counts.cycles
+    }
+
+    /// The joint state to publish for this cycle.
+    pub fn state(&self) -> &RobotState {
+        &self.state
+    }
+
+    /// A command (or why it could not be read: dropped and counted, the last one held).
+    /// `late`: it was sent before this cycle's joint state was published (the late answer of an
+    /// earlier cycle's).
+    pub fn on_command(&mut self, command: Result<JointVector, String>, late: bool) {
+        match command {
+            Ok(q) => {
+                self.command = q;
+                self.got = true;
+                self.counts.commands_received += 1;
+                self.counts.late_answers += u64::from(late);
+            }
+            Err(e) => {
+                self.counts.commands_rejected += 1;
+                self.last_error = e;
+            }
+        }
+    }
+
+    /// The world paused for `seconds` (this process stalled, and it is the cell's clock).
+    pub fn on_pause(&mut self, seconds: f64) {
+        self.counts.world_pauses += 1;
+        self.counts.world_paused_s += seconds;
+    }
+
+    /// The end of the cycle: the arm steps towards the newest command. `catching_up`: the
+    /// simulator runs this cycle late, after it stalled itself.
+    pub fn end_cycle(&mut self, catching_up: bool) {
+        let c = &mut self.counts;
+        if c.commands_received > 0 {
+            c.cycles_commanded += 1;
+        }
+        if self.got {
+            self.since_command = 0;
+        } else if c.commands_received > 0 {
+            // Held: commanding had started, but no new command came in this cycle.
+            c.cycles_without_command += 1;
+            c.cycles_without_command_catching_up += u64::from(catching_up);
+            self.since_command += 1;
+        }
+        self.got = false;
+        self.state = self.robot.step(&self.command);
+        c.cycles += 1;
+    }
+
+    /// The report: an ERROR when commands stopped for more than [`HOLD_ERROR_CYCLES`] after
+    /// they had come, a WARN for malformed commands since the last report (reported once), else
+    /// OK. The latencies are the binary's: from a joint state to its answer, and of its own
+    /// wake-ups.
+    pub fn diagnostics(
+        &mut self,
+        answer_latency: Percentiles,
+        wake_deviation: Percentiles,
+        wake_lateness: Percentiles,
+    ) -> (Health, SimJointStateDiagnostics) {
+        let error = std::mem::take(&mut self.last_error);
+        let since = self.since_command;
+        let health = Health::cascade(
+            [
+                (self.counts.commands_received > 0 && since > HOLD_ERROR_CYCLES).then(|| {
+                    Health::error(format!(
+                        "no command for {since} cycles, holding the last one (a real controller \
+                         would stop with a fault)"
+                    ))
+                }),
+                (!error.is_empty())
+                    .then(|| Health::warn(format!("dropped malformed commands: {error}"))),
+            ],
+            Health::ok("running"),
+        );
+        let limits = self.robot.counters();
+        let report = SimJointStateDiagnostics {
+            world_paused_s: (self.counts.world_paused_s * 1e3).round() / 1e3,
+            answer_latency_p50_p99_max_us: answer_latency,
+            wake_deviation_p50_p99_max_us: wake_deviation,
+            wake_lateness_p50_p99_max_us: wake_lateness,
+            accel_saturation_steps: limits.acceleration,
+            velocity_saturation_steps: limits.velocity,
+            position_limit_steps: limits.position,
+            ..self.counts.clone()
+        };
+        (health, report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nodes::diagnostics::Level;
+
+    fn robot() -> (SimJointState, JointVector) {
+        let share = crate::cell::source_share_dir();
+        let cell = CellConfig::from_share_dir(&share).unwrap();
+        let config: SimJointStateConfig =
+            crate::config::load(&share, "sim_joint_state", &[], &[]).unwrap();
+        (SimJointState::new(&config, &cell).unwrap(), cell.start)
+    }
+
+    fn report(r: &mut SimJointState) -> (Health, SimJointStateDiagnostics) {
+        let none = Percentiles(None);
+        r.diagnostics(none, none, none)
+    }
+
+    #[test]
+    fn the_arm_holds_its_last_command_and_says_so_when_commands_stop() {
+        let (mut r, start) = robot();
+        // Before the first command it holds the start pose, and that is no missed answer.
+        for _ in 0..20 {
+            r.end_cycle(false);
+        }
+        let (h, d) = report(&mut r);
+        assert_eq!(
+            (h.level, d.cycles, d.cycles_without_command),
+            (Level::Ok, 20, 0)
+        );
+        assert!((r.state().position - start).abs().max() < 1e-3);
+        // Commands towards +0.01 rad in a1, then none for 11 cycles.
+        let mut target = start;
+        target[0] += 0.01;
+        for _ in 0..50 {
+            r.on_command(Ok(target), false);
+            r.end_cycle(false);
+        }
+        assert!((r.state().position[0] - target[0]).abs() < 1e-3);
+        for k in 0..11 {
+            r.end_cycle(k < 3);
+        }
+        let (h, d) = report(&mut r);
+        assert_eq!(h.level, Level::Error);
+        assert!(h.message.starts_with("no command for 11 cycles"), "{h:?}");
+        assert_eq!(d.commands_received, 50);
+        assert_eq!((d.cycles_commanded, d.cycles_without_command), (61, 11));
+        assert_eq!(d.cycles_without_command_catching_up, 3);
+        assert!((r.state().position[0] - target[0]).abs() < 1e-3, "held");
+    }
+
+    #[test]
+    fn a_malformed_command_is_dropped_counted_and_reported_once() {
+        let (mut r, start) = robot();
+        r.on_command(Ok(start), true);
+        r.on_command(Err("5 values for 6 joints".into()), false);
+        r.end_cycle(false);
+        r.on_pause(0.25);
+        let (h, d) = report(&mut r);
+        assert_eq!(
+            (h.level, h.message.as_str()),
+            (
+                Level::Warn,
+                "dropped malformed commands: 5 values for 6 joints"
+            )
+        );
+        assert_eq!(
+            (d.commands_rejected, d.late_answers, d.world_pauses),
+            (1, 1, 1)
+        );
+        assert_eq!(d.world_paused_s, 0.25);
+        assert_eq!(report(&mut r).0.level, Level::Ok);
+    }
 }
