@@ -492,6 +492,22 @@ impl TrajectoryGenerator {
         (first, positions)
     }
 
+    /// Steps to sample beyond the horizon for observations `interval` [s] apart (clamped to one
+    /// cycle .. 0.2 s): those until the next observation, plus two.
+    pub fn extra_steps(&self, interval: f64) -> usize {
+        let t0 = self.params.filter.cycle_time;
+        ((interval.clamp(t0, 0.2) / t0).ceil() as usize) + 2
+    }
+
+    /// Takes the edge as an ideal camera sees it: `edge(y)` is the edge x at y (None where it is
+    /// not seen), sampled at the steps k - 1 .. k + n_i + `extra` ([`Self::sample_steps`]),
+    /// then [`Self::observe`]. For the tuning search and the tests, where the edge is known.
+    pub fn observe_edge(&mut self, edge: impl Fn(f64) -> Option<f64>, extra: usize) {
+        let (first, positions) = self.sample_steps(extra);
+        let xs: Vec<Option<f64>> = positions.iter().map(|p| edge(p.y)).collect();
+        self.observe(first, &xs);
+    }
+
     /// Takes the edge points of one image (base frame, any order, non-finite ones dropped) for
     /// the steps k - 1 .. k + n_i + `extra` (`extra` covers the cycles until the next image):
     /// the edge x at the reference's y of each step (section 2.3, [`predict_edge_x`]), then
@@ -815,9 +831,7 @@ mod tests {
         (0..cycles)
             .map(|c| {
                 if c < observe_until {
-                    let (first, positions) = g.sample_steps(10);
-                    let xs: Vec<Option<f64>> = positions.iter().map(|p| edge(p.y)).collect();
-                    g.observe(first, &xs);
+                    g.observe_edge(&edge, 10);
                 }
                 g.update()
             })

@@ -147,9 +147,8 @@ pub fn evaluate_desired_path(
     let (mut sum, mut count) = (0.0, 0usize);
     let mut filtered: Vec<f64> = Vec::new();
     for _ in 0..(duration / t0).ceil() as usize {
-        let (first, positions) = g.sample_steps(4);
-        let seen: Vec<Option<f64>> = positions.iter().map(|p| edge(p.y)).collect();
-        g.observe(first, &seen);
+        // An image every cycle.
+        g.observe_edge(edge, g.extra_steps(t0));
         let out = g.update();
         filtered.push(out.filtered.x);
         if let (Some(p), true) = (out.positions.first(), out.tau >= 0.3) {

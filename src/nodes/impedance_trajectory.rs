@@ -321,8 +321,7 @@ impl TrajectoryNode {
 
     /// Steps sampled beyond the horizon: those until the next image, plus two.
     fn extra_steps(&self) -> usize {
-        let t0 = self.generator.params().filter.cycle_time;
-        ((self.interval.clamp(t0, 0.2) / t0).ceil() as usize) + 2
+        self.generator.extra_steps(self.interval)
     }
 
     /// An observation of the image exposed at `exposure` [s]: its edge points (base frame), or
