@@ -63,42 +63,93 @@ pub const METADATA_FILE: &str = "metadata.yaml";
 /// What went wrong with a bag: which file, which record at which byte, what.
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
+    /// A file system operation on a bag file or directory failed.
     #[error("{}: cannot {action}: {source}", .path.display())]
     Io {
+        /// File or directory the operation was on.
         path: PathBuf,
+        /// What was being done, as a verb phrase ("open the storage file").
         action: &'static str,
+        /// Error of the operating system.
         #[source]
         source: std::io::Error,
     },
+    /// A storage file does not start with the MCAP magic.
     #[error("{}: not an MCAP file: {reason}", .path.display())]
-    NotMcap { path: PathBuf, reason: String },
-    #[error("{}: {record} record at byte {offset}: {reason}", .path.display())]
-    Record {
+    NotMcap {
+        /// Storage file.
         path: PathBuf,
-        record: &'static str,
-        offset: u64,
+        /// What the file starts with instead.
         reason: String,
     },
+    /// An MCAP record cannot be read: a bad length, a failed CRC, or contents that do not parse.
+    #[error("{}: {record} record at byte {offset}: {reason}", .path.display())]
+    Record {
+        /// Storage file.
+        path: PathBuf,
+        /// MCAP record type ("Chunk").
+        record: &'static str,
+        /// Byte offset of the record in the file.
+        offset: u64,
+        /// What is wrong with the record.
+        reason: String,
+    },
+    /// `metadata.yaml` does not parse or lists a file not in the bag, or a path cannot be a bag
+    /// directory (not a directory, or no UTF-8 name).
     #[error("{}: {reason}", .path.display())]
-    Metadata { path: PathBuf, reason: String },
+    Metadata {
+        /// Metadata file or bag directory.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The bag uses what this reader does not read: a storage other than MCAP (such as
+    /// sqlite3), or rosbag2 file compression.
     #[error("{}: {what} is not supported", .path.display())]
-    Unsupported { path: PathBuf, what: String },
+    Unsupported {
+        /// File that uses the feature.
+        path: PathBuf,
+        /// The feature.
+        what: String,
+    },
+    /// The directory to write a new bag into already exists.
     #[error("{} already exists; a bag is written into a new directory", .path.display())]
-    Exists { path: PathBuf },
+    Exists {
+        /// Bag directory.
+        path: PathBuf,
+    },
+    /// A bag directory, or its `metadata.yaml`, holds no `.mcap` storage file.
     #[error("{}: no .mcap storage file found", .path.display())]
-    NoStorage { path: PathBuf },
+    NoStorage {
+        /// Bag directory or metadata file.
+        path: PathBuf,
+    },
+    /// The MCAP writer failed.
     #[error("{}: writing the MCAP file: {source}", .path.display())]
     Write {
+        /// Storage file being written.
         path: PathBuf,
+        /// Error of the MCAP writer.
         #[source]
         source: mcap::McapError,
     },
+    /// A topic is misused (no name, added twice with another type or QoS, not of this bag, of
+    /// another type than the message), or a message for it does not serialize.
     #[error("topic {topic}: {reason}")]
-    Topic { topic: String, reason: String },
+    Topic {
+        /// Topic name, or `#<index>` for a topic id.
+        topic: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A message's CDR data does not decode as its topic's type.
     #[error("message on {topic} at log time {log_time_ns} ns: {source}")]
     Decode {
+        /// Topic of the message.
         topic: String,
+        /// Log time of the message [ns].
         log_time_ns: u64,
+        /// Error of the CDR decoder.
         #[source]
         source: crate::ros::CdrError,
     },

@@ -27,24 +27,57 @@ pub const MAX_IMAGE_SIDE: u32 = 16384;
 /// What is wrong with a camera calibration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CameraError {
+    /// The image width or height is 0 or above [`MAX_IMAGE_SIDE`].
     #[error("image size {width} x {height} px is outside 1..={max} per side")]
-    ImageSize { width: u32, height: u32, max: u32 },
+    ImageSize {
+        /// Image width [px].
+        width: u32,
+        /// Image height [px].
+        height: u32,
+        /// Largest side accepted ([`MAX_IMAGE_SIDE`]) [px].
+        max: u32,
+    },
+    /// The camera matrix is not `[fx, s, cx; 0, fy, cy; 0, 0, 1]` with finite entries and `fx`,
+    /// `fy` above 0.
     #[error("K must be [fx, s, cx, 0, fy, cy, 0, 0, 1] with fx, fy > 0 and all finite; got {k:?}")]
-    BadK { k: [f64; 9] },
+    BadK {
+        /// The camera matrix as given, row-major [px].
+        k: [f64; 9],
+    },
+    /// The distortion model is neither `plumb_bob` nor empty.
     #[error(
         "distortion model {model:?} is not supported (plumb_bob, or empty with no coefficients)"
     )]
-    UnsupportedDistortion { model: String },
+    UnsupportedDistortion {
+        /// The distortion model as given.
+        model: String,
+    },
+    /// The number of distortion coefficients does not fit the model.
     #[error("distortion model {model:?} takes {expected} coefficients, got {len}")]
     DistortionLength {
+        /// The distortion model.
         model: String,
+        /// Number of coefficients given.
         len: usize,
+        /// Numbers of coefficients the model takes.
         expected: &'static str,
     },
+    /// A distortion coefficient is NaN or infinite.
     #[error("distortion coefficient D[{index}] = {value} is not finite")]
-    DistortionNotFinite { index: usize, value: f64 },
+    DistortionNotFinite {
+        /// Index of the coefficient in `D`.
+        index: usize,
+        /// The non-finite value.
+        value: f64,
+    },
+    /// The rectification or projection matrix has a NaN or infinite entry.
     #[error("{matrix} has a non-finite entry at index {index}")]
-    NotFinite { matrix: &'static str, index: usize },
+    NotFinite {
+        /// Which matrix: `R` or `P`.
+        matrix: &'static str,
+        /// Row-major index of the entry.
+        index: usize,
+    },
 }
 
 /// Calibration as sensor_msgs/CameraInfo carries it (row-major matrices).

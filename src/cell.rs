@@ -19,12 +19,17 @@ use crate::reference::{ReferenceError, ReferenceMotion, ReferenceParams};
 /// Errors while assembling the cell.
 #[derive(Debug, thiserror::Error)]
 pub enum CellError {
+    /// The parameter files cannot be read or do not give valid cell parameters.
     #[error(transparent)]
     Params(#[from] ParamsError),
+    /// The URDF is invalid, a configured frame is not on the chain, the joint limits do not
+    /// match the chain, or the OPW parameters do not match the URDF.
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
+    /// The reference motion parameters are invalid.
     #[error(transparent)]
     Reference(#[from] ReferenceError),
+    /// Inverse kinematics finds no joint angles for the start pose of the reference motion.
     #[error("the start of the reference motion is not reachable: {0}")]
     Start(IkError),
 }
@@ -70,10 +75,15 @@ impl Default for CellParams {
 /// The assembled cell.
 #[derive(Debug, Clone)]
 pub struct CellConfig {
+    /// The parameters the cell was built from.
     pub params: CellParams,
+    /// The chain from `base_frame` to `tool0`, read from the URDF.
     pub model: ArmModel,
+    /// Inverse kinematics placing `tool_frame`.
     pub ik: IkSolver,
+    /// Position and velocity limits from the URDF, acceleration limits from `joint_limits`.
     pub limits: JointLimits,
+    /// The originally programmed motion of the tool centre point.
     pub reference: ReferenceMotion,
     /// Joint angles at the start of the reference motion.
     pub start: JointVector,

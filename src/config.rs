@@ -25,8 +25,11 @@ use crate::trajectory::TrajectoryParams;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default)]
 pub struct SimJointStateConfig {
+    /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
     #[serde(flatten)]
     pub cell: CellParams,
+    /// Dynamics of the simulated robot: cycle_time, substeps, dead_time, natural_frequency,
+    /// damping_ratio, encoder_noise, seed.
     #[serde(flatten)]
     pub robot: SimRobotParams,
     /// Be the cell's clock: publish `/clock` every cycle in the simulated world's time (from
@@ -40,6 +43,7 @@ pub struct SimJointStateConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SimCameraConfig {
+    /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
     #[serde(flatten)]
     pub cell: CellParams,
     /// Layout of the sheets, relative to the package share directory unless absolute.
@@ -71,12 +75,14 @@ impl Default for SimCameraConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct EdgeExtractorConfig {
+    /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
     #[serde(flatten)]
     pub cell: CellParams,
     /// Height of the work plane in the base frame [m].
     pub plane_z: f64,
     /// Joint states kept to interpolate the pose at an exposure [s].
     pub joint_history: f64,
+    /// How the edge is found in each image (`edge.min_contrast`, `edge.confirm`, ...).
     pub edge: EdgeParams,
 }
 
@@ -95,6 +101,7 @@ impl Default for EdgeExtractorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default)]
 pub struct ImpedanceTrajectoryConfig {
+    /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
     #[serde(flatten)]
     pub cell: CellParams,
     /// method, E, D, M, s_r, n_i, n_d, cycle_time, max_acceleration, ...
@@ -124,6 +131,7 @@ pub enum CommandOutput {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct JointFeedforwardConfig {
+    /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
     #[serde(flatten)]
     pub cell: CellParams,
     /// n_d and gains.<joint>.

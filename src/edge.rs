@@ -33,29 +33,57 @@ use crate::image::{Encoding, ImageError, ImageView};
 /// Why an image gave no edge, or the extractor was set up wrongly.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EdgeError {
+    /// The image message is malformed or has an unsupported encoding.
     #[error("bad image: {0}")]
     Image(#[from] ImageError),
+    /// An extractor or prediction parameter is outside its allowed range.
     #[error("edge parameter {name} = {value} is outside {range}")]
     Param {
+        /// Parameter name.
         name: &'static str,
+        /// The rejected value.
         value: f64,
+        /// Allowed range, as text.
         range: &'static str,
     },
+    /// The image size differs from the size the camera calibration is for.
     #[error("image is {width} x {height} px but the camera calibration is for {camera_width} x {camera_height}")]
     SizeMismatch {
+        /// Image width [px].
         width: u32,
+        /// Image height [px].
         height: u32,
+        /// Image width of the calibration [px].
         camera_width: u32,
+        /// Image height of the calibration [px].
         camera_height: u32,
     },
+    /// The camera pose or `plane_z` holds a NaN or infinite value.
     #[error("camera pose or plane height is not finite")]
     PoseNotFinite,
+    /// The ray of the image centre misses the work plane, or base `+x` does not project to a
+    /// usable image direction there, so the scan direction is undefined.
     #[error("the camera does not look at the work plane z = {plane_z} m")]
-    NotFacingPlane { plane_z: f64 },
+    NotFacingPlane {
+        /// Height of the work plane in the base frame [m].
+        plane_z: f64,
+    },
+    /// Table and sheet grey levels differ by less than `min_contrast`: no usable edge.
     #[error("contrast {contrast:.3} between table and sheets is below {min:.3} (fractions of full scale)")]
-    LowContrast { contrast: f64, min: f64 },
+    LowContrast {
+        /// Difference of the two levels found [fraction of full scale].
+        contrast: f64,
+        /// The `min_contrast` parameter [fraction of full scale].
+        min: f64,
+    },
+    /// Fewer edge points than `min_points` survived the outlier test and the projection.
     #[error("found {found} edge points, fewer than the {min} required")]
-    TooFewPoints { found: usize, min: usize },
+    TooFewPoints {
+        /// Points found.
+        found: usize,
+        /// The `min_points` parameter.
+        min: usize,
+    },
 }
 
 /// Parameters of the extractor (part of the `edge_extractor` node's parameters).
@@ -123,8 +151,11 @@ impl EdgeParams {
 /// frame [m]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgePoint {
+    /// Image column, pixel centres at integers [px].
     pub u: f64,
+    /// Image row, pixel centres at integers [px].
     pub v: f64,
+    /// Intersection of the pixel's ray with the work plane, base frame [m].
     pub point: Point3<f64>,
 }
 

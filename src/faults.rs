@@ -36,22 +36,31 @@ pub use crate::nodes::NODES;
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("fault `{item}`: {reason} (see `edge_servo simulate --help`)")]
 pub struct FaultError {
+    /// The comma-separated item of the spec at fault (its first 80 characters).
     pub item: String,
+    /// What is wrong with it.
     pub reason: String,
 }
 
 /// The topics faults can act on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum Topic {
+    /// `/joint_states`: the robot's joint states.
     JointStates,
+    /// `/camera/image_raw`: the camera's images.
     Image,
+    /// `/camera/camera_info`: the camera's calibration.
     CameraInfo,
+    /// `/edge_servo/edge`: the edge observed in each image.
     Edge,
+    /// `/edge_servo/desired_trajectory`: the desired trajectory along the edge.
     Trajectory,
+    /// `/forward_position_controller/commands`: the joint position commands.
     Commands,
 }
 
 impl Topic {
+    /// Every topic faults can act on.
     pub const ALL: [Topic; 6] = [
         Topic::JointStates,
         Topic::Image,
@@ -99,27 +108,35 @@ impl Topic {
 /// A node handling nothing for a while.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Stall {
+    /// The stalled node, one of [`NODES`].
     pub node: String,
     /// After the cell's first joint state [s].
     pub at: f64,
+    /// How long the node handles nothing [s].
     pub duration: f64,
 }
 
 /// Late messages on a topic.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Late {
+    /// The topic whose messages arrive late.
     pub topic: Topic,
+    /// How much later they arrive [s].
     pub delay: f64,
+    /// Probability that a message is late, from 0 to 1.
     pub probability: f64,
 }
 
 /// What to inject.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FaultPlan {
+    /// Stalls of nodes, in the order of the spec.
     pub stalls: Vec<Stall>,
     /// (topic, probability)
     pub losses: Vec<(Topic, f64)>,
+    /// Late messages, in the order of the spec.
     pub late: Vec<Late>,
+    /// Seed of the random choices of losses and late messages (default 1).
     pub seed: u64,
 }
 

@@ -35,40 +35,77 @@ use crate::kinematics::{JointVector, N_JOINTS};
 /// Errors of the feedforward gains and of learning them.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FeedforwardError {
+    /// The preview horizon n_d is outside 1..=200.
     #[error("n_d = {n_d} must be in 1..=200")]
-    HorizonRange { n_d: usize },
+    HorizonRange {
+        /// Rejected horizon [cycles].
+        n_d: usize,
+    },
+    /// A joint of the robot has no entry in `gains`.
     #[error("no gains for joint '{joint}' (gains.{joint} must hold n_d = {n_d} values)")]
-    MissingJoint { joint: String, n_d: usize },
+    MissingJoint {
+        /// Name of the joint without gains.
+        joint: String,
+        /// Preview horizon the gains must match [cycles].
+        n_d: usize,
+    },
+    /// A joint's gain list does not hold exactly n_d values.
     #[error("gains.{joint} has {got} values, n_d = {n_d} expected")]
     GainCount {
+        /// Name of the joint.
         joint: String,
+        /// Number of gains given for it.
         got: usize,
+        /// Preview horizon, the expected number of gains [cycles].
         n_d: usize,
     },
+    /// A gain is NaN or infinite.
     #[error("gains.{joint}[{index}] = {value} is not finite")]
     NotFinite {
+        /// Name of the joint.
         joint: String,
+        /// Position of the gain in the list (0 holds K_1).
         index: usize,
+        /// The non-finite value.
         value: f64,
     },
+    /// `gains` names a joint that is not among the robot's joints.
     #[error("gains names joint '{joint}', which the robot does not have")]
-    UnknownJoint { joint: String },
+    UnknownJoint {
+        /// The unknown joint name.
+        joint: String,
+    },
+    /// The logs give fewer than 10 n_d usable cycles to fit the gains from.
     #[error("the log has {got} usable cycles, at least {needed} are needed for n_d = {n_d}")]
     TooShort {
+        /// Usable cycles over all logs (each log's length minus n_d).
         got: usize,
+        /// Cycles needed (10 n_d).
         needed: usize,
+        /// Preview horizon of the fit [cycles].
         n_d: usize,
     },
+    /// A log has different numbers of commanded and measured samples.
     #[error(
         "log {index}: {commanded} commanded and {measured} measured samples; they must pair up"
     )]
     Unpaired {
+        /// Position of the log in the list.
         index: usize,
+        /// Number of commanded samples.
         commanded: usize,
+        /// Number of measured samples.
         measured: usize,
     },
+    /// A commanded or measured angle in a log is NaN or infinite.
     #[error("log {index}, cycle {cycle}: a value is not finite")]
-    LogNotFinite { index: usize, cycle: usize },
+    LogNotFinite {
+        /// Position of the log in the list.
+        index: usize,
+        /// Cycle of the log holding the value.
+        cycle: usize,
+    },
+    /// No joint's RMS one-cycle motion in the logs exceeds 1e-6 rad, so there is nothing to fit.
     #[error("no joint moved during the training motion")]
     NotExcited,
 }
@@ -199,7 +236,9 @@ impl JointFeedforward {
 /// (before the command took effect), in URDF joint order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct JointLog {
+    /// Command q_c sent at each cycle [rad].
     pub commanded: Vec<JointVector>,
+    /// Joint angles q_a measured at each cycle, paired with `commanded` by index [rad].
     pub measured: Vec<JointVector>,
 }
 

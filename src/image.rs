@@ -7,29 +7,60 @@ pub const MAX_SIDE: u32 = crate::camera::MAX_IMAGE_SIDE;
 /// What is wrong with an image buffer.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ImageError {
+    /// The `encoding` string is not one of [`Encoding`].
     #[error(
         "unsupported encoding {encoding:?} (supported: mono8, mono16, rgb8, bgr8, rgba8, bgra8)"
     )]
-    UnsupportedEncoding { encoding: String },
+    UnsupportedEncoding {
+        /// The encoding string, cut to its first 64 characters.
+        encoding: String,
+    },
+    /// The width or the height is 0.
     #[error("image size {width} x {height} px is empty")]
-    ZeroSize { width: u32, height: u32 },
+    ZeroSize {
+        /// Image width [px].
+        width: u32,
+        /// Image height [px].
+        height: u32,
+    },
+    /// The width or the height is above [`MAX_SIDE`].
     #[error("image size {width} x {height} px exceeds {max} px per side")]
-    TooLarge { width: u32, height: u32, max: u32 },
+    TooLarge {
+        /// Image width [px].
+        width: u32,
+        /// Image height [px].
+        height: u32,
+        /// Largest side accepted ([`MAX_SIDE`]) [px].
+        max: u32,
+    },
+    /// `is_bigendian` is neither 0 nor 1.
     #[error("is_bigendian must be 0 or 1, got {value}")]
-    BadEndianFlag { value: u8 },
+    BadEndianFlag {
+        /// The flag as given.
+        value: u8,
+    },
+    /// A row of `step` bytes cannot hold `width` pixels of the encoding.
     #[error(
         "row step {step} bytes is smaller than width {width} x {bytes_per_pixel} bytes per pixel"
     )]
     StepTooSmall {
+        /// Row length [bytes].
         step: u32,
+        /// Image width [px].
         width: u32,
+        /// Bytes per pixel of the encoding.
         bytes_per_pixel: u32,
     },
+    /// The data is not exactly `step * height` bytes long.
     #[error("data has {len} bytes but step {step} x height {height} = {expected}")]
     DataLength {
+        /// Length of the data [bytes].
         len: usize,
+        /// Row length [bytes].
         step: u32,
+        /// Image height [px].
         height: u32,
+        /// `step * height` [bytes].
         expected: u64,
     },
 }
@@ -37,11 +68,17 @@ pub enum ImageError {
 /// Pixel encodings the extractor reads (the names of sensor_msgs/image_encodings).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Encoding {
+    /// `mono8`: one 8-bit grey level per pixel.
     Mono8,
+    /// `mono16`: one 16-bit grey level per pixel, byte order given by `is_bigendian`.
     Mono16,
+    /// `rgb8`: 8-bit red, green and blue, in that order.
     Rgb8,
+    /// `bgr8`: 8-bit blue, green and red, in that order.
     Bgr8,
+    /// `rgba8`: 8-bit red, green, blue and alpha, in that order.
     Rgba8,
+    /// `bgra8`: 8-bit blue, green, red and alpha, in that order.
     Bgra8,
 }
 
@@ -86,12 +123,17 @@ impl Encoding {
 /// ```
 #[derive(Debug, Clone, Copy)]
 pub struct ImageView<'a> {
+    /// Image width [px].
     pub width: u32,
+    /// Image height [px].
     pub height: u32,
+    /// Pixel encoding as a sensor_msgs/image_encodings name, e.g. `mono8`.
     pub encoding: &'a str,
+    /// 1 if multi-byte pixel values are big-endian, 0 if little-endian.
     pub is_bigendian: u8,
     /// Row length [bytes].
     pub step: u32,
+    /// Pixel data, `height` rows of `step` bytes.
     pub data: &'a [u8],
 }
 
@@ -239,12 +281,17 @@ mod tests {
 /// An owned image buffer: what [`ImageView`] borrows.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct OwnedImage {
+    /// Image width [px].
     pub width: u32,
+    /// Image height [px].
     pub height: u32,
+    /// Pixel encoding as a sensor_msgs/image_encodings name, e.g. `mono8`.
     pub encoding: String,
+    /// 1 if multi-byte pixel values are big-endian, 0 if little-endian.
     pub is_bigendian: u8,
     /// Row length [bytes].
     pub step: u32,
+    /// Pixel data, `height` rows of `step` bytes.
     pub data: Vec<u8>,
 }
 

@@ -87,27 +87,49 @@ impl std::fmt::Display for Method {
 /// Invalid filter parameters, with the reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ImpedanceError {
+    /// The method string is not `explicit`, `impedance` or `modified`.
     #[error("method '{method}' is not one of explicit, impedance, modified")]
-    UnknownMethod { method: String },
+    UnknownMethod {
+        /// The rejected string.
+        method: String,
+    },
+    /// E, D or M of one axis is not finite or outside its allowed range.
     #[error("{name}[{axis}] = {value} must be {expected}")]
     Range {
+        /// Parameter name: `E`, `D` or `M`.
         name: &'static str,
+        /// Base-frame axis (0 = x, 1 = y, 2 = z).
         axis: usize,
+        /// The rejected value.
         value: f64,
+        /// Allowed range, as text with unit.
         expected: &'static str,
     },
+    /// The control cycle T0 [s] is not finite or outside (0, 0.1].
     #[error("cycle_time = {0} s must be in (0, 0.1]")]
     CycleTime(f64),
+    /// n_d is 0, or n_i is below n_d or above 2000.
     #[error("n_d = {n_d} must be at least 1 and n_i = {n_i} at least n_d (and at most 2000)")]
-    Horizon { n_i: usize, n_d: usize },
+    Horizon {
+        /// Horizon of the sensed path [cycles].
+        n_i: usize,
+        /// Preview horizon of the feedforward [cycles].
+        n_d: usize,
+    },
+    /// With method `impedance`, an axis with D or M non-zero has D = 0 or M <= E T0^2 / 4, so
+    /// the forward recurrence of eq. (6) would diverge.
     #[error(
         "impedance (section 3.1) on axis {axis} with D = {d} s, M = {m} s^2 is not a stable \
          recurrence: it needs D > 0 and M > E T0^2 / 4 = {m_min:.3e} s^2 (or D = M = 0)"
     )]
     Unstable {
+        /// Base-frame axis (0 = x, 1 = y, 2 = z).
         axis: usize,
+        /// Damping D of that axis [s].
         d: f64,
+        /// Inertia M of that axis [s^2].
         m: f64,
+        /// Bound E T0^2 / 4 that M must exceed [s^2].
         m_min: f64,
     },
 }
@@ -116,6 +138,8 @@ pub enum ImpedanceError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ImpedanceParams {
+    /// How the sensed path becomes the desired one: `explicit`, `impedance` or `modified`.
+    /// An axis with D = M = 0 passes u / E through whatever the method.
     pub method: Method,
     /// Stiffness weight E (dimensionless; 1 in the paper).
     #[serde(rename = "E")]

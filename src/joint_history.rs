@@ -7,22 +7,61 @@ pub const JOINTS: usize = 6;
 /// What went wrong building, filling or querying a [`JointStateHistory`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum JointHistoryError {
+    /// The history was asked to keep fewer than 2 states.
     #[error("history capacity must be at least 2 samples, got {capacity}")]
-    Capacity { capacity: usize },
+    Capacity {
+        /// The requested capacity [samples].
+        capacity: usize,
+    },
+    /// The future tolerance is negative or not finite.
     #[error("future tolerance must be finite and >= 0 s, got {tolerance}")]
-    Tolerance { tolerance: f64 },
+    Tolerance {
+        /// The requested tolerance [s].
+        tolerance: f64,
+    },
+    /// A pushed state's time, or a query time, is NaN or infinite.
     #[error("joint state time {t} s is not finite")]
-    TimeNotFinite { t: f64 },
+    TimeNotFinite {
+        /// The time [s].
+        t: f64,
+    },
+    /// A pushed state has a NaN or infinite joint angle.
     #[error("joint {joint} angle {value} rad is not finite")]
-    JointNotFinite { joint: usize, value: f64 },
+    JointNotFinite {
+        /// Index of the joint, from 0.
+        joint: usize,
+        /// The joint angle [rad].
+        value: f64,
+    },
+    /// A pushed state is not newer than the newest state held.
     #[error("joint state at {t} s is not newer than the last one at {newest} s")]
-    NotIncreasing { t: f64, newest: f64 },
+    NotIncreasing {
+        /// Time of the pushed state [s].
+        t: f64,
+        /// Time of the newest state held [s].
+        newest: f64,
+    },
+    /// A query came before any state was pushed (or after [`JointStateHistory::clear`]).
     #[error("no joint states received yet")]
     Empty,
+    /// The query time is before the oldest state kept.
     #[error("time {t} s is before the oldest joint state kept ({oldest} s)")]
-    TooOld { t: f64, oldest: f64 },
+    TooOld {
+        /// The query time [s].
+        t: f64,
+        /// Time of the oldest state kept [s].
+        oldest: f64,
+    },
+    /// The query time is after the newest state by more than the future tolerance.
     #[error("time {t} s is after the newest joint state ({newest} s) by more than {tolerance} s")]
-    InFuture { t: f64, newest: f64, tolerance: f64 },
+    InFuture {
+        /// The query time [s].
+        t: f64,
+        /// Time of the newest state [s].
+        newest: f64,
+        /// How far past the newest state a query may extrapolate [s].
+        tolerance: f64,
+    },
 }
 
 /// A bounded ring buffer of `(t, q)` joint states, strictly increasing in `t`.

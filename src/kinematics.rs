@@ -36,86 +36,172 @@ pub type JointVector = Vector6<f64>;
 /// Errors from reading and validating a URDF, and from frame look-ups.
 #[derive(Debug, thiserror::Error)]
 pub enum KinematicsError {
+    /// The URDF file cannot be read, or its XML cannot be parsed.
     #[error("{file}: cannot read the URDF: {reason}")]
-    Read { file: String, reason: String },
+    Read {
+        /// File path or description name of the URDF.
+        file: String,
+        /// What the file system or the URDF parser reported.
+        reason: String,
+    },
+    /// A joint names a parent or child link that the URDF does not define.
     #[error("{file}: joint '{joint}' names {field} link '{link}', which the URDF does not define")]
     UnknownLink {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the joint.
         joint: String,
+        /// Which end of the joint names the link: `parent` or `child`.
         field: &'static str,
+        /// Name of the undefined link.
         link: String,
     },
+    /// A link is the child of more than one joint.
     #[error(
         "{file}: link '{link}' is the child of several joints ({joints}); a URDF must be a tree"
     )]
     SeveralParents {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the link.
         link: String,
+        /// Names of two of its parent joints, comma-separated.
         joints: String,
     },
+    /// The links do not form exactly one tree: several links have no parent joint, or the URDF
+    /// has no link at all.
     #[error("{file}: the links form {roots} trees (roots: {names}); a URDF must be one tree")]
     NotOneTree {
+        /// File path or description name of the URDF.
         file: String,
+        /// Number of links without a parent joint.
         roots: usize,
+        /// Names of those links, comma-separated.
         names: String,
     },
+    /// The joints form a cycle, so the links are not a tree.
     #[error("{file}: joints form a cycle through link '{link}'")]
-    Cycle { file: String, link: String },
+    Cycle {
+        /// File path or description name of the URDF.
+        file: String,
+        /// A link whose chain of parent joints never reaches a root.
+        link: String,
+    },
+    /// `base` is not a link of the URDF, or `frame` does not descend from it.
     #[error("{file}: there is no chain from '{base}' to '{frame}'")]
     NoChain {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the base link the chain should start at.
         base: String,
+        /// Name of the link the chain should end at (the tip).
         frame: String,
     },
+    /// A joint on the chain is neither revolute nor fixed.
     #[error("{file}: joint '{joint}' on the chain is {kind}; only revolute and fixed joints are supported")]
     UnsupportedJoint {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the joint.
         joint: String,
+        /// The joint's URDF type, e.g. `continuous` or `prismatic`.
         kind: String,
     },
+    /// A revolute joint on the chain mimics another joint.
     #[error("{file}: joint '{joint}' on the chain mimics joint '{mimics}'; mimic joints are not supported")]
     MimicJoint {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the mimic joint.
         joint: String,
+        /// Name of the joint it mimics.
         mimics: String,
     },
+    /// A number of a joint on the chain (origin, axis, position or velocity limit) is not finite
+    /// or out of range.
     #[error("{file}: joint '{joint}': {field} = {value} is invalid: {reason}")]
     InvalidField {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the joint.
         joint: String,
+        /// The URDF field, e.g. `origin.xyz[0]` or `limit.velocity`.
         field: &'static str,
+        /// The offending value; for `axis.xyz`, the length of the axis.
         value: f64,
+        /// What the value should be.
         reason: &'static str,
     },
+    /// A revolute joint's lower position limit is not below its upper one.
     #[error("{file}: joint '{joint}': limit lower = {lower} must be below upper = {upper}")]
     LimitOrder {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the joint.
         joint: String,
+        /// Lower position limit [rad].
         lower: f64,
+        /// Upper position limit [rad].
         upper: f64,
     },
+    /// The chain from `base` to `frame` does not have [`N_JOINTS`] revolute joints.
     #[error("{file}: the chain from '{base}' to '{frame}' has {got} revolute joints, {expected} expected")]
     JointCount {
+        /// File path or description name of the URDF.
         file: String,
+        /// Name of the base link of the chain.
         base: String,
+        /// Name of the tip link of the chain.
         frame: String,
+        /// Number of revolute joints required ([`N_JOINTS`]).
         expected: usize,
+        /// Number of revolute joints on the chain.
         got: usize,
     },
+    /// A frame looked up by name is not a frame of the chain.
     #[error("unknown frame '{frame}'; frames of this chain: {known}")]
-    UnknownFrame { frame: String, known: String },
+    UnknownFrame {
+        /// The name looked up.
+        frame: String,
+        /// Names of the chain's frames, comma-separated.
+        known: String,
+    },
+    /// The IK target frame does not follow the last joint, so it does not move with the flange.
     #[error("frame '{frame}' does not follow the last joint, so it cannot be an IK target")]
-    NotAfterWrist { frame: String },
+    NotAfterWrist {
+        /// Name of the target frame.
+        frame: String,
+    },
+    /// The joint limit parameters give no acceleration limit for a joint of the chain.
     #[error("no acceleration limit for joint '{joint}': set joint_limits.{joint}.max_acceleration [rad/s^2]")]
-    MissingAcceleration { joint: String },
+    MissingAcceleration {
+        /// Name of the joint.
+        joint: String,
+    },
+    /// A joint's acceleration limit is not a finite number above 0.
     #[error("joint_limits.{joint}.max_acceleration = {value} must be a finite number above 0")]
-    InvalidAcceleration { joint: String, value: f64 },
+    InvalidAcceleration {
+        /// Name of the joint.
+        joint: String,
+        /// The configured limit [rad/s^2].
+        value: f64,
+    },
+    /// The joint limit parameters name a joint the chain does not have.
     #[error("joint_limits names joint '{joint}', which the chain does not have (it has {known})")]
-    UnknownJoint { joint: String, known: String },
+    UnknownJoint {
+        /// The joint name in the parameters.
+        joint: String,
+        /// Names of the chain's joints, comma-separated.
+        known: String,
+    },
+    /// The OPW parameters do not reproduce the URDF's forward kinematics at a sample joint vector.
     #[error("the OPW parameters do not match the URDF: at q = {q:?} they place the flange {position_error:.6} m and {angle_error:.6} rad away from the URDF's")]
     OpwMismatch {
+        /// The sample joint vector [rad].
         q: [f64; N_JOINTS],
+        /// Distance between the OPW and the URDF end-frame positions [m].
         position_error: f64,
+        /// Angle between the OPW and the URDF end-frame orientations [rad].
         angle_error: f64,
     },
 }
@@ -124,27 +210,46 @@ pub enum KinematicsError {
 /// the caller's to keep.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IkError {
+    /// The target pose has a NaN or infinite component.
     #[error("target pose is not finite")]
     NotFinite,
+    /// No closed-form branch reaches the target: the wrist centre is beyond the arm's reach, or
+    /// no branch gives finite joint angles.
     #[error("target is out of reach: {reason}")]
-    Unreachable { reason: String },
+    Unreachable {
+        /// Which of the two, with the wrist centre when it is out of reach.
+        reason: String,
+    },
+    /// Every solution, or the refined one, puts a joint outside its position limits.
     #[error("every solution violates a joint limit; nearest: joint {joint} = {value:.4} rad outside [{min:.4}, {max:.4}]")]
     OutOfLimit {
+        /// Name of the joint.
         joint: String,
+        /// The joint's angle in the solution closest to the limits, or in the refined one [rad].
         value: f64,
+        /// Lower position limit of the joint [rad].
         min: f64,
+        /// Upper position limit of the joint [rad].
         max: f64,
     },
+    /// The nearest solution moves a joint further in one step than its velocity limit allows.
     #[error("nearest solution moves joint {joint} by {step:.5} rad in {dt} s, more than its velocity limit allows ({max_step:.5} rad)")]
     TooFast {
+        /// Name of the joint.
         joint: String,
+        /// How far the joint would move [rad].
         step: f64,
+        /// Largest move the velocity limit allows in `dt` [rad].
         max_step: f64,
+        /// Time step of the request [s].
         dt: f64,
     },
+    /// The damped least-squares refinement left more than ten times the accepted pose error.
     #[error("refinement did not converge: {position_error:.2e} m, {angle_error:.2e} rad left")]
     NotConverged {
+        /// Remaining position error [m].
         position_error: f64,
+        /// Remaining orientation error [rad].
         angle_error: f64,
     },
 }
@@ -161,6 +266,7 @@ pub struct JointLimitParams {
 /// Position, velocity and acceleration limits of the six joints, in chain order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointLimits {
+    /// Joint names in chain order.
     pub names: Vec<String>,
     /// [rad]
     pub lower: JointVector,
@@ -175,14 +281,16 @@ pub struct JointLimits {
 /// One revolute joint of the chain with the fixed transform that precedes it.
 #[derive(Debug, Clone)]
 pub struct RevoluteJoint {
+    /// Joint name from the URDF.
     pub name: String,
     /// Transform from the previous joint's frame (after its rotation) to this joint's frame,
     /// including every fixed joint in between.
     pub origin: Isometry3<f64>,
     /// Rotation axis in this joint's frame.
     pub axis: Unit<Vector3<f64>>,
-    /// Position limits [rad].
+    /// Lower position limit [rad].
     pub lower: f64,
+    /// Upper position limit [rad].
     pub upper: f64,
     /// Velocity limit [rad/s].
     pub max_velocity: f64,
@@ -676,12 +784,19 @@ fn validate_joint(file: &str, joint: &urdf_rs::Joint) -> Result<(), KinematicsEr
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OpwParameters {
+    /// Offset of axis 2 from axis 1, along the arm [m].
     pub a1: f64,
+    /// Offset of the forearm axis (axis 4) from axis 3, across the forearm [m].
     pub a2: f64,
+    /// Sideways offset of the arm from axis 1 [m].
     pub b: f64,
+    /// Height of axis 2 above the base [m].
     pub c1: f64,
+    /// Distance from axis 2 to axis 3 (upper arm) [m].
     pub c2: f64,
+    /// Distance from axis 3 to the wrist centre along the forearm [m].
     pub c3: f64,
+    /// Distance from the wrist centre to the end frame along the last axis [m].
     pub c4: f64,
     /// Added to the OPW angle before the sign correction: q = (theta + offset) * sign.
     pub offsets: [f64; N_JOINTS],

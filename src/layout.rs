@@ -15,47 +15,91 @@ use serde::Deserialize;
 /// indices into the `sheets` list and into that sheet's corners.
 #[derive(Debug, thiserror::Error)]
 pub enum LayoutError {
+    /// The layout file cannot be read.
     #[error("{file}: cannot read layout file: {source}")]
     Io {
+        /// Path of the file.
         file: String,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
+    /// The text is not YAML of the layout format (`plane_z` and `sheets`, nothing else).
     #[error("{file}: not a layout (expected `plane_z: <m>` and `sheets: [[[x, y], ...], ...]`): {message}")]
-    Parse { file: String, message: String },
-    #[error("{file}: plane_z must be a finite height in metres, got {value}")]
-    PlaneZNotFinite { file: String, value: f64 },
-    #[error("{file}: `sheets` is empty; a layout needs at least one sheet")]
-    NoSheets { file: String },
-    #[error("{file}: sheet {sheet} has {corners} corners; a sheet needs at least 3")]
-    TooFewCorners {
+    Parse {
+        /// Source of the layout (file path or the name given).
         file: String,
-        sheet: usize,
-        corners: usize,
+        /// The YAML parser's message.
+        message: String,
     },
-    #[error("{file}: sheet {sheet}, corner {corner}: coordinate {value} is not a finite number of metres")]
-    NotFinite {
+    /// `plane_z` is NaN or infinite.
+    #[error("{file}: plane_z must be a finite height in metres, got {value}")]
+    PlaneZNotFinite {
+        /// Source of the layout (file path or the name given).
         file: String,
-        sheet: usize,
-        corner: usize,
+        /// The rejected height [m].
         value: f64,
     },
+    /// The layout lists no sheets.
+    #[error("{file}: `sheets` is empty; a layout needs at least one sheet")]
+    NoSheets {
+        /// Source of the layout (file path or the name given).
+        file: String,
+    },
+    /// A sheet has fewer than three corners.
+    #[error("{file}: sheet {sheet} has {corners} corners; a sheet needs at least 3")]
+    TooFewCorners {
+        /// Source of the layout (file path or the name given).
+        file: String,
+        /// Index of the sheet.
+        sheet: usize,
+        /// Number of corners it has.
+        corners: usize,
+    },
+    /// A corner coordinate is NaN or infinite.
+    #[error("{file}: sheet {sheet}, corner {corner}: coordinate {value} is not a finite number of metres")]
+    NotFinite {
+        /// Source of the layout (file path or the name given).
+        file: String,
+        /// Index of the sheet.
+        sheet: usize,
+        /// Index of the corner within the sheet.
+        corner: usize,
+        /// The non-finite coordinate.
+        value: f64,
+    },
+    /// Two consecutive corners of a sheet (the last and the first included) are equal.
     #[error("{file}: sheet {sheet}, corner {corner} repeats the previous corner {point:?}")]
     RepeatedCorner {
+        /// Source of the layout (file path or the name given).
         file: String,
+        /// Index of the sheet.
         sheet: usize,
+        /// Index of the corner that repeats its predecessor.
         corner: usize,
+        /// The repeated `[x, y]` [m].
         point: [f64; 2],
     },
+    /// Two edges of a sheet's outline cross, touch or fold back onto each other.
     #[error("{file}: sheet {sheet} outline intersects itself: edge {edge_a} (corner {edge_a} to the next) meets edge {edge_b}")]
     SelfIntersecting {
+        /// Source of the layout (file path or the name given).
         file: String,
+        /// Index of the sheet.
         sheet: usize,
+        /// First edge of the pair (edge `i` runs from corner `i` to corner `i + 1`).
         edge_a: usize,
+        /// Second edge of the pair, which `edge_a` meets.
         edge_b: usize,
     },
+    /// A sheet's outline encloses no area.
     #[error("{file}: sheet {sheet} has zero area")]
-    ZeroArea { file: String, sheet: usize },
+    ZeroArea {
+        /// Source of the layout (file path or the name given).
+        file: String,
+        /// Index of the sheet.
+        sheet: usize,
+    },
 }
 
 #[derive(Deserialize)]
@@ -279,7 +323,9 @@ fn self_intersection(p: &[[f64; 2]]) -> Option<(usize, usize)> {
 /// One linear piece of the true edge, from `start` to `end` with `start[1] < end[1]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgePiece {
+    /// `[x, y]` of the end with the lower `y` [m].
     pub start: [f64; 2],
+    /// `[x, y]` of the end with the higher `y` [m].
     pub end: [f64; 2],
 }
 
@@ -294,8 +340,11 @@ impl EdgePiece {
 /// `x_above` [m]. The boundary between them runs along `x` at this `y`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdgeStep {
+    /// Where along `y` the edge jumps [m].
     pub y: f64,
+    /// Edge `x` just below `y` [m].
     pub x_below: f64,
+    /// Edge `x` just above `y` [m].
     pub x_above: f64,
 }
 

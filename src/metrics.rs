@@ -23,8 +23,9 @@ pub struct CycleSample {
     pub desired: [f64; 3],
     /// Actual TCP position (from the robot's joint angles at this cycle).
     pub actual: [f64; 3],
-    /// True edge x at the desired and at the actual tool's y (None off the layout).
+    /// True edge x at the desired tool's y (None off the layout).
     pub edge_at_desired: Option<f64>,
+    /// True edge x at the actual tool's y (None off the layout).
     pub edge_at_actual: Option<f64>,
     /// True edge x at the reference's y of this cycle (for the lag).
     pub edge_at_reference: Option<f64>,
@@ -37,22 +38,31 @@ pub struct CycleSample {
 /// The metrics of DESIGN.md (plus a few more).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
+    /// Filter method of the run (`explicit`, `impedance`, `modified`); a label only.
     pub method: String,
-    /// D and M of the edge-normal axis (base x) [s], [s^2].
+    /// Damping D of the edge-normal axis (base x) [s].
     #[serde(rename = "D")]
     pub d: f64,
+    /// Inertia M of the edge-normal axis (base x) [s^2].
     #[serde(rename = "M")]
     pub m: f64,
+    /// Name of the layout (in a simulation its file name without the extension); a label only.
     pub layout: String,
+    /// Mean distance along x of the desired tool path from the true edge [m].
     pub mean_edge_distance_desired_m: f64,
+    /// Mean distance along x of the actual tool path from the true edge [m].
     pub mean_edge_distance_actual_m: f64,
+    /// Largest distance along x of the desired tool path from the true edge [m].
     pub max_edge_distance_desired_m: f64,
+    /// Largest distance along x of the actual tool path from the true edge [m].
     pub max_edge_distance_actual_m: f64,
-    /// Mean distance between the actual and the desired TCP position.
+    /// Mean distance between the actual and the desired TCP position [m].
     pub mean_tracking_error_m: f64,
+    /// Largest distance between the actual and the desired TCP position [m].
     pub max_tracking_error_m: f64,
-    /// Peak norm of the desired TCP acceleration, and of its x component.
+    /// Peak norm of the desired TCP acceleration over the whole trace [m/s^2].
     pub peak_cartesian_accel_desired_mps2: f64,
+    /// Peak absolute x component of the desired TCP acceleration over the whole trace [m/s^2].
     pub peak_cartesian_accel_desired_x_mps2: f64,
     /// Peak second difference of the joint position commands over T0^2, per joint: of the
     /// commands the command stage sent, one per tick in order (from the robot's rest before
@@ -69,8 +79,9 @@ pub struct Metrics {
     pub lag_s: f64,
     /// Cycles used for the distances (moving, after the settling time, on the layout).
     pub evaluated_cycles: usize,
-    /// Simulated time and wall-clock time of the run.
+    /// Simulated time of the run [s].
     pub sim_duration_s: f64,
+    /// Wall-clock time of the run [s]; [`compute`] leaves it 0 for the caller to fill in.
     pub wall_s: f64,
 }
 
@@ -87,6 +98,7 @@ impl Metrics {
 /// Settings of the evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MetricsOptions {
+    /// Control cycle T0, the spacing of the trace's samples [s].
     pub cycle_time: f64,
     /// Time after the motion starts that is not evaluated (the approach from the reference line
     /// to the edge) [s].

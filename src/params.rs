@@ -19,31 +19,71 @@ use serde_yaml_ng::{Mapping, Value};
 /// Errors from parameter files and overrides.
 #[derive(Debug, thiserror::Error)]
 pub enum ParamsError {
+    /// A parameter file cannot be read.
     #[error("{file}: cannot read: {reason}")]
-    Read { file: String, reason: String },
-    #[error("{file}: not valid YAML: {reason}")]
-    Yaml { file: String, reason: String },
-    #[error("{file}: {reason}")]
-    Shape { file: String, reason: String },
-    #[error("{source_name}: node '{node}' has no parameter '{name}'{hint}")]
-    Unknown {
-        source_name: String,
-        node: String,
-        name: String,
-        hint: String,
-    },
-    #[error("{source_name}: parameter of node '{node}': {reason}")]
-    Type {
-        source_name: String,
-        node: String,
+    Read {
+        /// Path of the file.
+        file: String,
+        /// The I/O error.
         reason: String,
     },
+    /// A parameter file is not valid YAML.
+    #[error("{file}: not valid YAML: {reason}")]
+    Yaml {
+        /// Path of the file.
+        file: String,
+        /// The YAML parser's message.
+        reason: String,
+    },
+    /// A parameter file does not map node names to `ros__parameters` mappings; from
+    /// [`to_ros_yaml`], the parameters cannot be written as YAML.
+    #[error("{file}: {reason}")]
+    Shape {
+        /// Path of the file (for [`to_ros_yaml`], the node name).
+        file: String,
+        /// What is wrong with the structure.
+        reason: String,
+    },
+    /// A section that names the node itself, or a `-p` override, sets a parameter the node
+    /// does not have.
+    #[error("{source_name}: node '{node}' has no parameter '{name}'{hint}")]
+    Unknown {
+        /// Where it was set: `file [section pattern]`, or `-p` for an override.
+        source_name: String,
+        /// Fully qualified name of the node.
+        node: String,
+        /// Dotted name of the unknown parameter.
+        name: String,
+        /// Suffix listing the node's top-level parameters, ` (it has: ...)`.
+        hint: String,
+    },
+    /// The merged values do not fit the node's parameter struct (a wrong type, say).
+    #[error("{source_name}: parameter of node '{node}': {reason}")]
+    Type {
+        /// The parameter files read, comma-separated.
+        source_name: String,
+        /// Fully qualified name of the node.
+        node: String,
+        /// The deserialiser's message.
+        reason: String,
+    },
+    /// A `-p` override is not `name:=value`, has an empty name segment, or its value is not
+    /// valid YAML.
     #[error("bad override '{text}': {reason}")]
-    Override { text: String, reason: String },
+    Override {
+        /// The override as given.
+        text: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A parameter's value failed its node's validation (see [`ParamsError::invalid`]).
     #[error("parameter '{name}' = {value}: {reason}")]
     Invalid {
+        /// Name of the parameter.
         name: String,
+        /// The rejected value, formatted.
         value: String,
+        /// Why it is rejected.
         reason: String,
     },
 }

@@ -16,7 +16,9 @@ use crate::metrics::{CycleSample, Metrics};
 #[derive(Debug, thiserror::Error)]
 #[error("{file}: cannot draw the plot: {reason}")]
 pub struct PlotError {
+    /// The SVG file being drawn.
     pub file: String,
+    /// What plotters or the file system said.
     pub reason: String,
 }
 

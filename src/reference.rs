@@ -16,10 +16,14 @@ use serde::{Deserialize, Serialize};
 /// Errors in the reference motion parameters.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ReferenceError {
+    /// A reference parameter is out of range.
     #[error("reference.{field} = {value} must be {expected}")]
     Invalid {
+        /// Name of the parameter under `reference.`, e.g. `speed`.
         field: &'static str,
+        /// The value given, formatted.
         value: String,
+        /// What the value must be.
         expected: &'static str,
     },
 }

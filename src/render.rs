@@ -32,17 +32,26 @@ use crate::layout::Layout;
 /// What is wrong with renderer parameters or an output buffer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RenderError {
+    /// A render parameter is NaN or outside its range.
     #[error("render parameter {name} = {value} is outside {range}")]
     Param {
+        /// Name of the parameter, as in [`RenderParams`].
         name: &'static str,
+        /// The value given.
         value: f64,
+        /// The range it must lie in, with its unit.
         range: &'static str,
     },
+    /// The output buffer's length is not `width * height` of the camera image.
     #[error("output buffer has {len} bytes, a {width} x {height} mono8 image needs {expected}")]
     BufferSize {
+        /// Length of the buffer given [bytes].
         len: usize,
+        /// Image width [px].
         width: u32,
+        /// Image height [px].
         height: u32,
+        /// Length a tightly packed mono8 image needs [bytes].
         expected: usize,
     },
 }

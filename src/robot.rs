@@ -36,17 +36,26 @@ use crate::kinematics::{JointLimits, JointVector, N_JOINTS};
 /// Invalid simulated-robot parameters.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RobotError {
+    /// A parameter of [`SimRobotParams`] is NaN or out of range.
     #[error("{field} = {value} must be {expected}")]
     Invalid {
+        /// Name of the parameter, with the joint index for per-joint arrays (`dead_time[2]`).
         field: String,
+        /// The value given, formatted.
         value: String,
+        /// What the value must be.
         expected: &'static str,
     },
+    /// The initial joint angle of a joint is outside its position limits.
     #[error("initial position of {joint} = {value} rad is outside [{min}, {max}]")]
     InitialOutOfLimit {
+        /// Name of the joint.
         joint: String,
+        /// The initial angle [rad].
         value: f64,
+        /// Lower position limit of the joint [rad].
         min: f64,
+        /// Upper position limit of the joint [rad].
         max: f64,
     },
 }
@@ -154,8 +163,11 @@ pub struct RobotState {
 /// How often the limits acted, per joint (integration steps in which the limit was active).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LimitCounters {
+    /// Steps in which the commanded acceleration was cut to the acceleration limit.
     pub acceleration: [u64; N_JOINTS],
+    /// Steps in which the velocity was cut to the velocity limit.
     pub velocity: [u64; N_JOINTS],
+    /// Steps in which the position was clamped to a position limit (and the velocity zeroed).
     pub position: [u64; N_JOINTS],
     /// Commands refused as not finite (the previous one was held).
     pub rejected_commands: u64,

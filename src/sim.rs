@@ -41,28 +41,41 @@ use crate::trajectory::{Mode, TrajectoryCounters, TrajectoryError};
 /// Why a simulation could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The cell could not be assembled from its parameters.
     #[error(transparent)]
     Cell(#[from] CellError),
+    /// A frame look-up in the arm model failed, e.g. an unknown camera frame.
     #[error(transparent)]
     Kinematics(#[from] crate::kinematics::KinematicsError),
+    /// The camera calibration is invalid.
     #[error(transparent)]
     Camera(#[from] CameraError),
+    /// The renderer's parameters are invalid.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The edge extraction is set up wrongly.
     #[error(transparent)]
     Edge(#[from] EdgeError),
+    /// The trajectory parameters of `impedance_trajectory` are invalid.
     #[error(transparent)]
     Trajectory(#[from] TrajectoryError),
+    /// The feedforward gains are invalid.
     #[error(transparent)]
     Feedforward(#[from] FeedforwardError),
+    /// The command stage's parameters are invalid, or it cannot take a desired trajectory.
     #[error(transparent)]
     Command(#[from] CommandError),
+    /// The simulated robot's parameters are invalid.
     #[error(transparent)]
     Robot(#[from] RobotError),
+    /// The true joint-state history could not be built, filled or queried.
     #[error(transparent)]
     History(#[from] JointHistoryError),
+    /// `edge_extractor` could not be set up.
     #[error(transparent)]
     Extractor(#[from] ExtractorError),
+    /// A parameter or layout file does not load, or the nodes' cycle times and the camera
+    /// period do not agree.
     #[error("{0}")]
     Setup(String),
 }
@@ -70,11 +83,17 @@ pub enum SimError {
 /// Everything a run is built from: the five nodes' parameters, the layout and the run length.
 #[derive(Debug, Clone)]
 pub struct SimulationSetup {
+    /// Parameters of `sim_joint_state`, the simulated robot.
     pub robot: SimJointStateConfig,
+    /// Parameters of `sim_camera`, the simulated camera.
     pub camera: SimCameraConfig,
+    /// Parameters of `edge_extractor`.
     pub extractor: EdgeExtractorConfig,
+    /// Parameters of `impedance_trajectory`, with the cell's.
     pub trajectory: ImpedanceTrajectoryConfig,
+    /// Parameters of `joint_feedforward`, the command stage.
     pub feedforward: JointFeedforwardConfig,
+    /// The sheets on the table that the camera sees, and their true edge.
     pub layout: Layout,
     /// Passes of the reference motion.
     pub passes: usize,
@@ -154,12 +173,17 @@ impl SimObserver for NoObserver {}
 /// What a run measured.
 #[derive(Debug, Clone)]
 pub struct SimulationResult {
+    /// Every control cycle: the plan of its tick, the true tool position and the command.
     pub trace: Vec<CycleSample>,
+    /// The metrics of the run, computed from `trace`.
     pub metrics: Metrics,
+    /// What the trajectory generator of `impedance_trajectory` counted.
     pub counters: TrajectoryCounters,
+    /// Images the camera published.
     pub images: u64,
-    /// Images whose extraction failed, with the first reason.
+    /// Images whose extraction failed.
     pub failed_images: u64,
+    /// Why the first failed image failed; `None` when none did.
     pub first_failure: Option<String>,
     /// Joint limits the simulated robot had to enforce (integration steps, per joint).
     pub robot_accel_saturation: [u64; N_JOINTS],

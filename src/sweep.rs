@@ -12,12 +12,17 @@ use crate::sim::{self, NoObserver, SimError, SimulationSetup};
 /// One run of a sweep: a label and the filter of the edge-normal axis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Variant {
+    /// Filter method of the run.
     pub method: Method,
+    /// Damping D of the edge-normal axis (base x) [s].
     pub d: f64,
+    /// Inertia M of the edge-normal axis (base x) [s^2].
     pub m: f64,
 }
 
 impl Variant {
+    /// Name of the run for progress and error messages: `explicit`, or the method with D and
+    /// M (`modified D=0.06 M=0.001`).
     pub fn label(&self) -> String {
         match self.method {
             Method::Explicit => "explicit".into(),

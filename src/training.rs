@@ -20,21 +20,31 @@ use crate::robot::{RobotError, SimRobotParams, SimulatedRobot};
 /// Errors of a learning run.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainingError {
+    /// The gains are invalid for the robot's joints, or fitting them failed.
     #[error(transparent)]
     Feedforward(#[from] FeedforwardError),
+    /// The simulated robot cannot be built from its parameters and start configuration.
     #[error(transparent)]
     Robot(#[from] RobotError),
+    /// Inverse kinematics failed at a point of the reference motion.
     #[error("the reference motion has no IK solution at cycle {cycle} ({time:.3} s): {source}")]
     Reference {
+        /// Cycle of the reference path, counted from its start (without the lead-in).
         cycle: usize,
+        /// Reference time of that cycle [s].
         time: f64,
+        /// Why IK failed.
         #[source]
         source: IkError,
     },
+    /// A training parameter is outside its allowed range.
     #[error("{field} = {value} must be {expected}")]
     Invalid {
+        /// Parameter name.
         field: &'static str,
+        /// The rejected value, formatted.
         value: String,
+        /// Allowed range, as text with unit.
         expected: &'static str,
     },
 }
@@ -49,8 +59,10 @@ pub struct TrainingParams {
     pub limit_fraction: f64,
     /// Largest excursion of a joint from the centre configuration [rad].
     pub max_amplitude: f64,
-    /// Frequency band of the multi-sine [Hz].
+    /// Lowest frequency of the multi-sine [Hz].
     pub min_frequency: f64,
+    /// Highest frequency of the multi-sine, above `min_frequency`; the sines are spaced
+    /// logarithmically between the two [Hz].
     pub max_frequency: f64,
     /// Sines per joint.
     pub components: usize,
@@ -217,9 +229,13 @@ pub fn run(robot: &mut SimulatedRobot, ff: &JointFeedforward, desired: &[JointVe
 /// Tracking error of measured against desired joint angles, and of the TCP positions they give.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TrackingErrors {
+    /// RMS of measured minus desired angle per joint [rad].
     pub joint_rms_rad: [f64; N_JOINTS],
+    /// Largest absolute difference of measured and desired angle per joint [rad].
     pub joint_max_rad: [f64; N_JOINTS],
+    /// RMS distance of the measured from the desired TCP position [m].
     pub cartesian_rms_m: f64,
+    /// Largest distance of the measured from the desired TCP position [m].
     pub cartesian_max_m: f64,
 }
 
@@ -292,7 +308,9 @@ pub struct IterationReport {
 /// Everything a learning run measured.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LearningOutcome {
+    /// Gains of the last fit, over the logs of all training runs.
     pub gains: FeedforwardGains,
+    /// One report per training run, in order.
     pub iterations: Vec<IterationReport>,
     /// Along the reference motion: no feedforward (command = desired).
     pub without_feedforward: TrackingErrors,

@@ -28,12 +28,17 @@ use crate::reference::ReferenceMotion;
 /// Invalid trajectory parameters.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TrajectoryError {
+    /// The impedance filter parameters (method, E, D, M, n_i, n_d, cycle_time) are invalid.
     #[error(transparent)]
     Filter(#[from] ImpedanceError),
+    /// A trajectory parameter is not finite or outside its allowed range.
     #[error("{name} = {value} must be {expected}")]
     Range {
+        /// Parameter name.
         name: &'static str,
+        /// The rejected value, formatted.
         value: String,
+        /// Allowed range, as text with unit.
         expected: &'static str,
     },
 }
@@ -154,9 +159,11 @@ pub struct CycleOutput {
     pub limited: [bool; 3],
     /// The filter's own (not acceleration-limited) position for step k.
     pub filtered: Vector3<f64>,
-    /// Reference position of step k and its reference time (negative during the start delay).
+    /// Reference position of step k (base frame) [m].
     pub reference: Vector3<f64>,
+    /// Reference time of step k, negative during the start delay [s].
     pub tau: f64,
+    /// State of the generator after this cycle, as it enters step k + 1.
     pub mode: Mode,
     /// IK failed this cycle at that point of the horizon (0: the robot holds its last command).
     pub ik_error: Option<(usize, IkError)>,
@@ -165,7 +172,9 @@ pub struct CycleOutput {
 /// Counters for diagnostics.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct TrajectoryCounters {
+    /// Cycles committed, planned or skipped.
     pub cycles: u64,
+    /// Images that showed the edge for at least one step.
     pub observations: u64,
     /// Cycles in which the committed step's acceleration was at the limit (any axis).
     pub accel_limit_hits: u64,
@@ -173,7 +182,9 @@ pub struct TrajectoryCounters {
     pub accel_limited_cycles: u64,
     /// Steps of the horizon filled in because the camera did not see them.
     pub unseen_steps: u64,
+    /// Cycles in which IK failed at some step of the horizon.
     pub ik_failures: u64,
+    /// Transitions from tracking or resuming into [`Mode::Stopping`].
     pub stops: u64,
     /// Resumptions after a stop.
     pub resumes: u64,

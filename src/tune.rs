@@ -15,16 +15,22 @@ use crate::trajectory::TrajectoryGenerator;
 /// Why the search found nothing.
 #[derive(Debug, thiserror::Error)]
 pub enum TuneError {
+    /// The cell or the trajectory generator for a candidate cannot be set up.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// Every candidate of the coarse grid hit the acceleration limit at least once.
     #[error(
         "no D in [{d_min}, {d_max}] s and M in [{m_min}, {m_max}] s^2 keeps the desired path \
          within the acceleration limit"
     )]
     NoFeasible {
+        /// Smallest D of the coarse grid [s].
         d_min: f64,
+        /// Largest D of the coarse grid [s].
         d_max: f64,
+        /// Smallest M of the coarse grid [s^2].
         m_min: f64,
+        /// Largest M of the coarse grid [s^2].
         m_max: f64,
     },
 }
@@ -116,7 +122,9 @@ pub fn search(
 /// One candidate of the tuning search, evaluated on the desired path alone.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Candidate {
+    /// Damping D of the edge-normal axis (base x) [s].
     pub d: f64,
+    /// Inertia M of the edge-normal axis (base x) [s^2].
     pub m: f64,
     /// Mean distance of the desired path to the edge [m].
     pub mean_distance_m: f64,
@@ -207,6 +215,7 @@ impl ObservedEdge {
         self.ys.len()
     }
 
+    /// Whether no point was seen, so [`Self::x_at`] is `None` everywhere.
     pub fn is_empty(&self) -> bool {
         self.ys.is_empty()
     }

@@ -34,7 +34,9 @@ pub struct TopicMetadata {
 /// `rosbag2_storage::TopicInformation`: a topic and its message count.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TopicInformation {
+    /// The topic.
     pub topic_metadata: TopicMetadata,
+    /// Number of messages recorded on the topic.
     pub message_count: u64,
 }
 
@@ -47,6 +49,7 @@ pub struct FileInformation {
     pub starting_time_ns: u64,
     /// Last minus first log time [ns].
     pub duration_ns: u64,
+    /// Number of messages in the file.
     pub message_count: u64,
 }
 
@@ -61,7 +64,9 @@ pub struct BagMetadata {
     pub duration_ns: u64,
     /// Log time of the first message [ns], [`NO_START`] when empty.
     pub starting_time_ns: u64,
+    /// Number of messages in the bag, over all topics and files.
     pub message_count: u64,
+    /// Topics of the bag, each with its message count.
     pub topics_with_message_count: Vec<TopicInformation>,
     /// File compression of rosbag2_compression (`zstd`), empty for none.
     pub compression_format: String,
@@ -69,7 +74,9 @@ pub struct BagMetadata {
     pub compression_mode: String,
     /// Storage file names, relative to the bag directory.
     pub relative_file_paths: Vec<String>,
+    /// Storage files with their start time, duration and message count.
     pub files: Vec<FileInformation>,
+    /// Key-value pairs the recorder was given to store with the bag.
     pub custom_data: BTreeMap<String, String>,
     /// `$ROS_DISTRO` of the recorder, e.g. `jazzy`.
     pub ros_distro: String,

@@ -11,29 +11,43 @@ use serde::Deserialize;
 /// `history` policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum History {
+    /// The middleware's default.
     SystemDefault,
+    /// Keep the last `depth` samples.
     KeepLast,
+    /// Keep all samples, up to the middleware's resource limits.
     KeepAll,
+    /// Not known: not reported by DDS discovery, or an unrecognized name or value.
     Unknown,
 }
 
 /// `reliability` policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Reliability {
+    /// The middleware's default.
     SystemDefault,
+    /// Lost samples are retransmitted until delivered.
     Reliable,
+    /// Samples may be lost; none is retransmitted.
     BestEffort,
+    /// Not known: an unrecognized name or value.
     Unknown,
+    /// Reliable when every matched endpoint offers it, else best effort (Iron and later).
     BestAvailable,
 }
 
 /// `durability` policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Durability {
+    /// The middleware's default.
     SystemDefault,
+    /// The publisher keeps its last samples for subscriptions that join late.
     TransientLocal,
+    /// Late-joining subscriptions get no earlier samples.
     Volatile,
+    /// Not known: an unrecognized name or value.
     Unknown,
+    /// Transient local when every matched endpoint offers it, else volatile (Iron and later).
     BestAvailable,
 }
 
@@ -41,10 +55,15 @@ pub enum Durability {
 /// as [`Liveliness::Unknown`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Liveliness {
+    /// The middleware's default.
     SystemDefault,
+    /// The middleware asserts the publisher alive while its node runs.
     Automatic,
+    /// The publisher asserts itself alive, by publishing or by an explicit call.
     ManualByTopic,
+    /// Not known: an unrecognized name or value, or `MANUAL_BY_NODE`.
     Unknown,
+    /// Manual by topic when a matched endpoint requires it, else automatic (Iron and later).
     BestAvailable,
 }
 
@@ -103,7 +122,9 @@ policy!(Liveliness {
 /// A QoS duration as rmw's `rmw_time_t`: `sec` [s] plus `nsec` [ns].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
 pub struct RmwDuration {
+    /// Whole seconds [s].
     pub sec: u64,
+    /// Nanoseconds added to `sec` [ns].
     pub nsec: u64,
 }
 
@@ -148,15 +169,24 @@ impl RmwDuration {
 /// One offered QoS profile of a topic, the policies rosbag2 records per publisher.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct QosProfile {
+    /// History policy: which samples are kept for delivery.
     pub history: History,
     /// Queue depth for `KeepLast`; 0 when unknown (DDS discovery does not report it).
     pub depth: u64,
+    /// Reliability policy: whether lost samples are retransmitted.
     pub reliability: Reliability,
+    /// Durability policy: whether late-joining subscriptions get earlier samples.
     pub durability: Durability,
+    /// Deadline policy: the longest expected period between two messages.
     pub deadline: RmwDuration,
+    /// Lifespan policy: the age after which a published message is no longer delivered.
     pub lifespan: RmwDuration,
+    /// Liveliness policy: how the publisher is asserted alive.
     pub liveliness: Liveliness,
+    /// Lease duration of the liveliness policy: the longest time between two assertions
+    /// before the publisher counts as not alive.
     pub liveliness_lease_duration: RmwDuration,
+    /// Whether the topic name is used as is in DDS, without ROS's `rt/` prefix.
     pub avoid_ros_namespace_conventions: bool,
 }
 

@@ -49,6 +49,7 @@ pub struct TopicInfo {
 /// One recorded message.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BagMessage {
+    /// Topic the message was recorded on.
     pub topic: Arc<TopicInfo>,
     /// When the recorder received it [ns since the epoch].
     pub log_time_ns: u64,

@@ -17,6 +17,7 @@ use super::{profiles_from_yaml, BagError, BagMetadata, METADATA_FILE};
 /// What [`repair`] did to one storage file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RepairedFile {
+    /// The storage file.
     pub path: PathBuf,
     /// False when the file was complete and left as it was.
     pub rewritten: bool,
@@ -31,6 +32,7 @@ pub struct RepairedFile {
 /// What [`repair`] did.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RepairReport {
+    /// What was done to each storage file of the bag.
     pub files: Vec<RepairedFile>,
     /// The `metadata.yaml` written.
     pub metadata: BagMetadata,

@@ -26,9 +26,11 @@ const RECORD_HEADER: u64 = 9;
 /// A part of a file that could not be read.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Damage {
+    /// Storage file.
     pub file: PathBuf,
     /// Byte offset of the record concerned, when there is one.
     pub offset: Option<u64>,
+    /// What could not be read there, and why.
     pub what: String,
 }
 

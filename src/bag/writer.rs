@@ -29,13 +29,16 @@ pub enum ChunkCompression {
     /// Uncompressed chunks, rosbag2's default.
     #[default]
     None,
+    /// Chunks compressed with Zstandard (MCAP compression `zstd`).
     Zstd,
+    /// Chunks compressed as LZ4 frames (MCAP compression `lz4`).
     Lz4,
 }
 
 /// How a [`BagWriter`] writes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BagWriterOptions {
+    /// Compression of the MCAP chunks.
     pub compression: ChunkCompression,
     /// A chunk closes when its uncompressed records reach this many bytes (libmcap's default
     /// 768 KiB).

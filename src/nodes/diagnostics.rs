@@ -11,9 +11,13 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 /// The level of a status (`diagnostic_msgs/DiagnosticStatus`'s OK, WARN, ERROR, STALE).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Level {
+    /// The node works as it should.
     Ok = 0,
+    /// The node works, degraded or with a problem worth attention.
     Warn = 1,
+    /// The node cannot do its job (e.g. an input stopped).
     Error = 2,
+    /// No recent information.
     Stale = 3,
 }
 
@@ -27,11 +31,14 @@ impl Level {
 /// A node's state in one level and a sentence.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Health {
+    /// How well the node works.
     pub level: Level,
+    /// The state in one sentence, e.g. `images stopped`.
     pub message: String,
 }
 
 impl Health {
+    /// OK, with `message`.
     pub fn ok(message: impl Into<String>) -> Self {
         Health {
             level: Level::Ok,
@@ -39,6 +46,7 @@ impl Health {
         }
     }
 
+    /// A warning, with `message`.
     pub fn warn(message: impl Into<String>) -> Self {
         Health {
             level: Level::Warn,
@@ -46,6 +54,7 @@ impl Health {
         }
     }
 
+    /// An error, with `message`.
     pub fn error(message: impl Into<String>) -> Self {
         Health {
             level: Level::Error,
@@ -83,10 +92,12 @@ impl Health {
 pub struct Percentiles(pub Option<[f64; 3]>);
 
 impl Percentiles {
+    /// The 99th percentile [s], `None` without samples.
     pub fn p99(&self) -> Option<f64> {
         self.0.map(|p| p[1])
     }
 
+    /// The maximum [s], `None` without samples.
     pub fn max(&self) -> Option<f64> {
         self.0.map(|p| p[2])
     }
@@ -138,6 +149,7 @@ impl<'de> Deserialize<'de> for Percentiles {
 pub mod seconds_or_dash {
     use serde::{Deserialize, Deserializer, Serializer};
 
+    /// Writes the seconds rounded to the millisecond, or `-` for `None`.
     pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
         match v {
             Some(v) => s.serialize_f64((v * 1e3).round() / 1e3),
@@ -145,6 +157,7 @@ pub mod seconds_or_dash {
         }
     }
 
+    /// Reads a number of seconds, or `-` as `None`; fails on any other text.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
         #[derive(Deserialize)]
         #[serde(untagged)]

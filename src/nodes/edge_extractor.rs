@@ -27,10 +27,13 @@ use crate::kinematics::{ArmModel, FrameId, JointVector, KinematicsError};
 /// Why the extractor could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum ExtractorError {
+    /// An edge parameter is out of range.
     #[error(transparent)]
     Edge(#[from] EdgeError),
+    /// The camera frame is not a frame of the robot model.
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
+    /// The joint state history cannot be made.
     #[error(transparent)]
     History(#[from] JointHistoryError),
 }
@@ -50,6 +53,7 @@ pub struct Observation {
     pub camera_pose: Option<Isometry3<f64>>,
     /// Edge points (pixels and the work plane, base frame); empty when `error` says why not.
     pub points: Vec<EdgePoint>,
+    /// Why there is no edge (no calibration, no pose, or the extraction failed); `None` if found.
     pub error: Option<String>,
     /// How long the image waited for its pose [s] (on the clock of `arrived`).
     pub waited: f64,
@@ -70,16 +74,22 @@ fn seconds(stamp_ns: i64) -> f64 {
 /// What the extractor did so far, for `/diagnostics`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ExtractorCounters {
+    /// Images received.
     pub images: u64,
+    /// Observations published with an edge.
     pub observations_valid: u64,
+    /// Observations published without one (no calibration, no pose, or no edge found).
     pub observations_invalid: u64,
+    /// Calibrations that could not be read or made into a camera model.
     pub camera_info_refused: u64,
+    /// Malformed joint states dropped.
     pub joint_states_dropped: u64,
 }
 
 /// What `edge_extractor` reports once a second.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EdgeExtractorDiagnostics {
+    /// What the extractor did so far.
     #[serde(flatten)]
     pub counters: ExtractorCounters,
     /// From an image's arrival to its observation leaving.
@@ -137,6 +147,7 @@ impl ExtractorNode {
         Ok(())
     }
 
+    /// What the extractor did so far.
     pub fn counters(&self) -> &ExtractorCounters {
         &self.counters
     }

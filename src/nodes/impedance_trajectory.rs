@@ -81,12 +81,17 @@ impl SupervisionParams {
 /// (but its `cycles` and `observations`, which the node counts itself), and its state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImpedanceTrajectoryDiagnostics {
+    /// What the node did so far.
     #[serde(flatten)]
     pub node: TrajectoryNodeCounters,
+    /// What the generator did so far.
     #[serde(flatten)]
     pub generator: GeneratorCounters,
+    /// The generator's state: tracking, stopping, stopped or resuming.
     pub mode: crate::trajectory::Mode,
+    /// Planning, or waiting for the robot to come to rest.
     pub supervision: Supervision,
+    /// The path smoothing in use (`explicit`, `impedance` or `modified`).
     pub method: crate::impedance::Method,
     /// Malformed joint states, dropped.
     pub joint_states_dropped: u64,
@@ -100,13 +105,21 @@ pub struct ImpedanceTrajectoryDiagnostics {
 /// The generator's [`TrajectoryCounters`] but the two the node counts itself.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct GeneratorCounters {
+    /// Cycles in which the committed step's acceleration was at the limit (any axis).
     pub accel_limit_hits: u64,
+    /// Cycles in which the limit changed the committed step (at the limit, or anticipating it).
     pub accel_limited_cycles: u64,
+    /// Steps of the horizon filled in because the camera did not see them.
     pub unseen_steps: u64,
+    /// Cycles in which IK failed at some step of the horizon.
     pub ik_failures: u64,
+    /// Transitions from tracking or resuming into stopping.
     pub stops: u64,
+    /// Resumptions after a stop.
     pub resumes: u64,
+    /// Cycles committed along the last plan without planning (their joint states came late).
     pub cycles_skipped: u64,
+    /// Re-synchronisations to the robot at rest.
     pub resyncs: u64,
 }
 
@@ -139,9 +152,11 @@ pub enum Supervision {
 pub struct TrajectoryNodeCounters {
     /// Cycles planned (trajectories published).
     pub cycles: u64,
-    /// Valid observations taken, invalid ones (no edge), and ones older than the newest.
+    /// Valid observations taken.
     pub observations: u64,
+    /// Invalid observations (no edge), not taken.
     pub observations_invalid: u64,
+    /// Observations not newer than the newest taken, dropped.
     pub observations_out_of_order: u64,
     /// Joint states older than the newest.
     pub joint_states_out_of_order: u64,
@@ -226,10 +241,12 @@ impl TrajectoryNode {
         Ok(())
     }
 
+    /// The trajectory generator the node plans with.
     pub fn generator(&self) -> &TrajectoryGenerator {
         &self.generator
     }
 
+    /// What the node did so far.
     pub fn counters(&self) -> &TrajectoryNodeCounters {
         &self.counters
     }
@@ -239,10 +256,12 @@ impl TrajectoryNode {
         self.generator.counters()
     }
 
+    /// Planning, or waiting for the robot to come to rest.
     pub fn supervision(&self) -> Supervision {
         self.state
     }
 
+    /// The generator's mode.
     pub fn mode(&self) -> Mode {
         self.generator.mode()
     }

@@ -75,20 +75,43 @@ use crate::kinematics::{JointVector, N_JOINTS};
 /// Invalid parameters or trajectories.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CommandError {
+    /// The gains of eq. (1) are invalid (horizon, a joint without gains, their number or value).
     #[error(transparent)]
     Gains(#[from] FeedforwardError),
+    /// A parameter is outside its allowed range.
     #[error("{name} = {value} must be {expected}")]
     Range {
+        /// Parameter name.
         name: &'static str,
+        /// The rejected value, as text.
         value: String,
+        /// Allowed range, as text.
         expected: &'static str,
     },
+    /// A joint's acceleration limit is not finite and positive.
     #[error("acceleration limit of joint {joint} = {value} rad/s^2 must be finite and above 0")]
-    Limit { joint: usize, value: f64 },
+    Limit {
+        /// Index of the joint, from 0 (URDF order).
+        joint: usize,
+        /// The rejected limit [rad/s^2].
+        value: f64,
+    },
+    /// A trajectory without points, or with not one time_from_start per point.
     #[error("a trajectory needs at least one point ({times} times, {points} points)")]
-    Shape { times: usize, points: usize },
+    Shape {
+        /// Number of time_from_start values.
+        times: usize,
+        /// Number of points.
+        points: usize,
+    },
+    /// A trajectory point with a time or angle not finite, or a time that does not increase.
     #[error("trajectory point {index}: {reason}")]
-    Point { index: usize, reason: String },
+    Point {
+        /// Index of the point (0 also for a header stamp not finite).
+        index: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 /// Parameters of the command stage (`joint_feedforward`'s parameters of the same names).
@@ -193,6 +216,7 @@ pub enum Source {
 pub struct Answer {
     /// The command for the robot's next cycle [rad], URDF joint order.
     pub command: JointVector,
+    /// Where the command came from.
     pub source: Source,
     /// The guard changed the command.
     pub guarded: bool,
@@ -203,10 +227,12 @@ pub struct Answer {
 /// What `joint_feedforward` reports once a second: the stage's counters and the node's own.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JointFeedforwardDiagnostics {
+    /// What the stage did so far.
     #[serde(flatten)]
     pub counters: CommandCounters,
-    /// Malformed trajectories and joint states, dropped.
+    /// Malformed trajectories, dropped.
     pub trajectories_dropped: u64,
+    /// Malformed joint states, dropped.
     pub joint_states_dropped: u64,
     /// Ticks whose answer was still pending when the next tick came (answered the new one).
     pub ticks_superseded: u64,
@@ -214,6 +240,7 @@ pub struct JointFeedforwardDiagnostics {
     /// of them is answered).
     #[serde(default)]
     pub ticks_past: u64,
+    /// Preview horizon n_d of eq. (1) [cycles].
     pub n_d: usize,
     /// The guard's bound B_j per joint [rad/s^2].
     pub guard_bound_radps2: [f64; 6],
@@ -226,10 +253,15 @@ pub struct JointFeedforwardDiagnostics {
 pub struct CommandCounters {
     /// Ticks answered.
     pub commands: u64,
+    /// Answers from the trajectory planned for the tick.
     pub fresh: u64,
+    /// Answers from the preview of an earlier trajectory.
     pub bridged: u64,
+    /// Answers from the controlled stop after the preview ran out.
     pub stopping: u64,
+    /// Answers at rest after a stop.
     pub stopped: u64,
+    /// Answers holding the robot's last command after unanswered ticks.
     pub holding: u64,
     /// Controlled stops begun (the preview ran out).
     pub stops: u64,
@@ -239,11 +271,14 @@ pub struct CommandCounters {
     pub guard_acted: u64,
     /// Ticks that went unanswered (gaps in the stamps of the answered ticks).
     pub missed: u64,
-    /// Trajectories received, and the ones not taken: older than the one in use, starting
-    /// too far ahead, or not continuous with the stage's command.
+    /// Trajectories received (well formed).
     pub trajectories: u64,
+    /// Trajectories not taken: not newer than the one in use or waiting.
     pub trajectories_stale: u64,
+    /// Trajectories not taken: starting too far (over two cycles) ahead of the robot's tick.
     pub trajectories_ahead: u64,
+    /// Trajectories not taken: not continuous with the stage's command (beyond
+    /// `rejoin_tolerance`, or moving off faster than the guard allows from rest).
     pub trajectories_discontinuous: u64,
 }
 
@@ -431,10 +466,12 @@ impl CommandStage {
         Ok(())
     }
 
+    /// The stage's parameters.
     pub fn params(&self) -> &CommandParams {
         &self.params
     }
 
+    /// What the stage did so far.
     pub fn counters(&self) -> &CommandCounters {
         &self.counters
     }
@@ -781,6 +818,7 @@ pub struct CyclePhase {
 }
 
 impl CyclePhase {
+    /// An estimate over the last `window` ticks (at least 1).
     pub fn new(window: usize) -> Self {
         CyclePhase {
             offsets: VecDeque::with_capacity(window),
@@ -814,8 +852,11 @@ struct Tick {
 /// spacing).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reply {
+    /// Stamp of the joint state answered [ns].
     pub stamp_ns: i64,
+    /// The stage's answer to it.
     pub answer: Answer,
+    /// With `output: joint_trajectory`, the compensated trajectory [rad]; else `None`.
     pub trajectory: Option<Vec<JointVector>>,
 }
 
@@ -823,7 +864,9 @@ pub struct Reply {
 /// robot's wall clock) and this process's wall clock when it arrived [ns since the epoch].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Arrival {
+    /// DDS source timestamp: when the robot published it, on the robot's clock [ns].
     pub source_ns: i64,
+    /// This process's wall clock when it arrived [ns].
     pub wall_ns: i64,
 }
 
@@ -898,6 +941,7 @@ impl FeedforwardNode {
         })
     }
 
+    /// The command stage.
     pub fn stage(&self) -> &CommandStage {
         &self.stage
     }

@@ -34,14 +34,24 @@ pub struct SimCameraDiagnostics {
 /// Why the camera could not be set up, or an image not rendered.
 #[derive(Debug, thiserror::Error)]
 pub enum SimCameraError {
+    /// The camera calibration is invalid.
     #[error("camera: {0}")]
     Camera(#[from] CameraError),
+    /// The camera frame is not a frame of the robot model.
     #[error("camera frame: {0}")]
     Frame(#[from] KinematicsError),
+    /// The layout file cannot be loaded.
     #[error("layout {path}: {source}")]
-    Layout { path: String, source: LayoutError },
+    Layout {
+        /// The layout file, resolved in the share directory.
+        path: String,
+        /// Why it cannot be loaded.
+        source: LayoutError,
+    },
+    /// A render parameter is invalid, or rendering an image failed.
     #[error("renderer: {0}")]
     Render(#[from] RenderError),
+    /// The joint state history cannot be made.
     #[error("joint history: {0}")]
     History(#[from] JointHistoryError),
 }
@@ -50,7 +60,9 @@ pub enum SimCameraError {
 /// latency); its mono8 pixels (step = width) are [`SimCamera::pixels`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Field {
+    /// Exposure time, the image's stamp [s].
     pub exposure: f64,
+    /// When to publish it: the exposure plus the readout latency [s].
     pub publish_at: f64,
 }
 
@@ -103,6 +115,7 @@ impl SimCamera {
         })
     }
 
+    /// The camera model (calibration) the images are rendered with.
     pub fn camera(&self) -> &CameraModel {
         &self.camera
     }

@@ -19,7 +19,9 @@ use crate::robot::{RobotError, RobotState, SimulatedRobot};
 pub struct SimJointStateDiagnostics {
     /// Cycles run.
     pub cycles: u64,
+    /// The robot's cycle time T0 [s].
     pub cycle_time_s: f64,
+    /// Well-formed commands received.
     pub commands_received: u64,
     /// Malformed commands, dropped (the last one held).
     pub commands_rejected: u64,
@@ -33,17 +35,19 @@ pub struct SimJointStateDiagnostics {
     pub late_answers: u64,
     /// From publishing a joint state to the command that answers it leaving the stage.
     pub answer_latency_p50_p99_max_us: Percentiles,
-    /// Times the world paused because the simulator itself stalled (on the cell's clock), and
-    /// for how long in all [s].
+    /// Times the world paused because the simulator itself stalled (on the cell's clock).
     pub world_pauses: u64,
+    /// How long the world paused in all [s].
     pub world_paused_s: f64,
     /// Of the robot's own cycle period.
     pub wake_deviation_p50_p99_max_us: Percentiles,
     /// How late it woke for its cycles against its schedule.
     pub wake_lateness_p50_p99_max_us: Percentiles,
-    /// Steps in which each joint's acceleration, velocity or position limit held the arm.
+    /// Steps in which each joint's acceleration limit held the arm.
     pub accel_saturation_steps: [u64; 6],
+    /// Steps in which each joint's velocity limit held the arm.
     pub velocity_saturation_steps: [u64; 6],
+    /// Steps in which each joint's position limit held the arm.
     pub position_limit_steps: [u64; 6],
 }
 

@@ -12,14 +12,23 @@ use serde_yaml_ng::Value;
 /// A bad command line.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ArgsError {
+    /// An argument outside `--ros-args`, or an unknown flag; holds the argument.
     #[error("unknown argument '{0}' (this node takes only ROS arguments: --ros-args -r from:=to -p name:=value --params-file FILE --log-level LEVEL)")]
     Unknown(String),
+    /// A flag came last, without the value it takes.
     #[error("{flag} needs a value")]
-    MissingValue { flag: String },
+    MissingValue {
+        /// The flag, as given (e.g. `-r`).
+        flag: String,
+    },
+    /// A value that does not parse or is not a valid name.
     #[error("bad {what} '{text}': {reason}")]
     Bad {
+        /// What the value is: remap, node name, namespace, parameter or log level.
         what: &'static str,
+        /// The value as given.
         text: String,
+        /// Why it is refused.
         reason: String,
     },
 }
@@ -29,17 +38,24 @@ pub enum ArgsError {
 pub struct Remap {
     /// Only for this node name, when given as `node:from:=to`.
     pub node: Option<String>,
+    /// Topic name to replace, as the node would use it.
     pub from: String,
+    /// Topic name to use instead.
     pub to: String,
 }
 
 /// Log levels of `--log-level`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum LogLevel {
+    /// Detail for debugging.
     Debug,
+    /// Normal operation (the default).
     Info,
+    /// Something unexpected that the node handles (`warn` or `warning`).
     Warn,
+    /// A failure the node reports and may recover from.
     Error,
+    /// A failure the node does not survive.
     Fatal,
 }
 
@@ -62,15 +78,21 @@ impl std::str::FromStr for LogLevel {
 /// Everything the command line said.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RosArgs {
+    /// Topic remap rules `-r from:=to`, in command-line order.
     pub remaps: Vec<Remap>,
-    /// `__node:=` (also `__name:=`), `__ns:=`.
+    /// Node name from `-r __node:=name` (also `__name:=`).
     pub node_name: Option<String>,
+    /// Namespace from `-r __ns:=/ns`.
     pub namespace: Option<String>,
     /// `-p` overrides: (node it is for, if given; dotted name; value parsed as YAML).
     pub params: Vec<(Option<String>, String, Value)>,
+    /// `--params-file` YAML files, in order, loaded after the package's own.
     pub params_files: Vec<PathBuf>,
+    /// `--log-level`: lowest level logged (default info).
     pub log_level: LogLevel,
+    /// Log to `/rosout` (`--enable-rosout-logs`/`--disable-rosout-logs`; default on).
     pub rosout_logs: bool,
+    /// Log to stderr (`--enable-stdout-logs`/`--disable-stdout-logs`; default on).
     pub stdout_logs: bool,
 }
 

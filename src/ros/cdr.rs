@@ -26,23 +26,42 @@ const MAX_PADDING: usize = 3;
 /// A buffer that is not the CDR encoding of the requested type.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CdrError {
+    /// The buffer is too short to hold the encapsulation header.
     #[error("CDR buffer of {len} bytes is shorter than the 4-byte encapsulation header")]
-    TooShort { len: usize },
+    TooShort {
+        /// Length of the buffer [bytes].
+        len: usize,
+    },
+    /// The encapsulation header names a representation other than plain CDR (e.g. XCDR2).
     #[error("CDR encapsulation {kind:02x?} is not plain CDR (expected 00 00 big or 00 01 little endian)")]
-    Encapsulation { kind: [u8; 2] },
+    Encapsulation {
+        /// The first two bytes of the header, the representation identifier.
+        kind: [u8; 2],
+    },
+    /// The value cannot be serialized as CDR.
     #[error("cannot encode as CDR: {reason}")]
-    Encode { reason: String },
-    #[error("not a CDR-encoded {type_name}: {reason}")]
-    Decode {
-        type_name: &'static str,
+    Encode {
+        /// The serializer's error.
         reason: String,
     },
+    /// The payload does not deserialize as the requested type (too short, bad data).
+    #[error("not a CDR-encoded {type_name}: {reason}")]
+    Decode {
+        /// Rust type requested.
+        type_name: &'static str,
+        /// The deserializer's error.
+        reason: String,
+    },
+    /// The requested type decodes from a prefix, but more than padding follows it.
     #[error(
         "CDR {type_name} ends after {used} of {len} payload bytes: the buffer holds another type"
     )]
     TrailingBytes {
+        /// Rust type requested.
         type_name: &'static str,
+        /// Payload bytes the type used.
         used: usize,
+        /// Payload bytes in the buffer, after the header.
         len: usize,
     },
 }

@@ -18,37 +18,71 @@ use crate::ros::msg::{
 /// A message that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConvertError {
+    /// The message does not name every joint of the robot.
     #[error("joint names {got:?} do not match the robot's {expected:?}")]
     JointNames {
+        /// The robot's joint names, in URDF order.
         expected: Vec<String>,
+        /// The names in the message.
         got: Vec<String>,
     },
+    /// A value array whose length differs from the number of joint names.
     #[error("{what} has {got} values for {names} joint names")]
     Length {
+        /// Which array: `position`, `velocity` or `positions`.
         what: &'static str,
+        /// Number of values in it.
         got: usize,
+        /// Number of joint names in the message.
         names: usize,
     },
+    /// A value of one of the robot's joints is NaN or infinite.
     #[error("{what} of {joint} is not finite ({value})")]
     NotFinite {
+        /// Which array: `position`, `velocity` or `positions`.
         what: &'static str,
+        /// Name of the joint it belongs to.
         joint: String,
+        /// The offending value (NaN or infinite).
         value: f64,
     },
+    /// A trajectory without points.
     #[error("the trajectory has no points")]
     Empty,
+    /// A trajectory point that cannot be used.
     #[error("point {index} of the trajectory: {reason}")]
-    Point { index: usize, reason: String },
+    Point {
+        /// Index of the point in the trajectory.
+        index: usize,
+        /// Why it is refused: a wrong number of positions or one not finite.
+        reason: String,
+    },
+    /// A calibration that is not supported (binning, a region of interest).
     #[error("camera_info {field}: {reason}")]
-    CameraInfo { field: &'static str, reason: String },
+    CameraInfo {
+        /// The offending field: `binning` or `roi`.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A joint command with a number of values other than the robot's joints.
     #[error("command has {got} values, {expected} expected (joint order {names:?})")]
     CommandLength {
+        /// Number of values in the command.
         got: usize,
+        /// Number of joints of the robot.
         expected: usize,
+        /// The robot's joint names, the order the values are taken in.
         names: Vec<String>,
     },
+    /// A joint command value that is NaN or infinite.
     #[error("command value {index} is not finite ({value})")]
-    CommandNotFinite { index: usize, value: f64 },
+    CommandNotFinite {
+        /// Index of the value, i.e. of the joint in URDF order.
+        index: usize,
+        /// The offending value (NaN or infinite).
+        value: f64,
+    },
 }
 
 /// Seconds since the epoch (or since the start of simulated time).
@@ -73,6 +107,7 @@ impl JointOrder {
         JointOrder { names }
     }
 
+    /// The robot's joint names, in URDF order.
     pub fn names(&self) -> &[String] {
         &self.names
     }

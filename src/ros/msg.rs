@@ -136,7 +136,9 @@ pub struct MultiArrayLayout {
 /// `forward_command_controller` [rad], in the joint order of the URDF.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Float64MultiArray {
+    /// Dimensions of `data` and its padding.
     pub layout: MultiArrayLayout,
+    /// The elements, flat, in the order of `layout`.
     pub data: Vec<f64>,
 }
 
@@ -207,10 +209,15 @@ pub struct CameraInfo {
 /// efforts [N m] of the named joints; the arrays are empty or as long as `name`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct JointState {
+    /// Time the state was measured.
     pub header: Header,
+    /// Joint names, as in the URDF.
     pub name: Vec<String>,
+    /// Joint angles [rad], in the order of `name`.
     pub position: Vec<f64>,
+    /// Joint velocities [rad/s], in the order of `name`; may be empty.
     pub velocity: Vec<f64>,
+    /// Joint efforts [N m], in the order of `name`; may be empty.
     pub effort: Vec<f64>,
 }
 
@@ -234,15 +241,20 @@ pub struct JointTrajectoryPoint {
 pub struct JointTrajectory {
     /// Start time of the trajectory (zero: now).
     pub header: Header,
+    /// Joint names; the order of the values in every point.
     pub joint_names: Vec<String>,
+    /// The points, in increasing `time_from_start`.
     pub points: Vec<JointTrajectoryPoint>,
 }
 
 /// `geometry_msgs/msg/Point`: a position [m].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Point {
+    /// X coordinate [m].
     pub x: f64,
+    /// Y coordinate [m].
     pub y: f64,
+    /// Z coordinate [m].
     pub z: f64,
 }
 
@@ -250,9 +262,13 @@ pub struct Point {
 /// The default is the identity, as in the `.msg` (`w` defaults to 1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Quaternion {
+    /// X component of the vector part.
     pub x: f64,
+    /// Y component of the vector part.
     pub y: f64,
+    /// Z component of the vector part.
     pub z: f64,
+    /// Scalar part.
     pub w: f64,
 }
 
@@ -270,14 +286,18 @@ impl Default for Quaternion {
 /// `geometry_msgs/msg/Pose`: position [m] and orientation of a frame in another.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// Origin of the frame [m].
     pub position: Point,
+    /// Rotation of the frame.
     pub orientation: Quaternion,
 }
 
 /// `geometry_msgs/msg/PoseStamped`: a pose in `header.frame_id` at `header.stamp`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PoseStamped {
+    /// Time of the pose, and the frame it is expressed in.
     pub header: Header,
+    /// Position [m] and orientation in `header.frame_id`.
     pub pose: Pose,
 }
 
@@ -285,14 +305,18 @@ pub struct PoseStamped {
 /// `base_link`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Path {
+    /// Time of the path, and the frame of its poses.
     pub header: Header,
+    /// The poses, in order along the path.
     pub poses: Vec<PoseStamped>,
 }
 
 /// `diagnostic_msgs/msg/KeyValue`: one named value of a diagnostic status.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct KeyValue {
+    /// Name of the value, e.g. a counter's name.
     pub key: String,
+    /// The value as text.
     pub value: String,
 }
 
@@ -307,13 +331,18 @@ pub struct DiagnosticStatus {
     pub message: String,
     /// Hardware identity, if any.
     pub hardware_id: String,
+    /// Named values of the component, e.g. its counters.
     pub values: Vec<KeyValue>,
 }
 
 impl DiagnosticStatus {
+    /// `level`: the component works.
     pub const OK: u8 = 0;
+    /// `level`: the component works, with a problem worth attention.
     pub const WARN: u8 = 1;
+    /// `level`: the component fails.
     pub const ERROR: u8 = 2;
+    /// `level`: no recent information on the component.
     pub const STALE: u8 = 3;
 
     /// The value of `key` among the status's values.
@@ -362,13 +391,16 @@ impl DiagnosticStatus {
 /// `diagnostic_msgs/msg/DiagnosticArray`: the `/diagnostics` message.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct DiagnosticArray {
+    /// Time of the report.
     pub header: Header,
+    /// One status per component reported.
     pub status: Vec<DiagnosticStatus>,
 }
 
 /// `rosgraph_msgs/msg/Clock`: the simulated time on `/clock`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Clock {
+    /// The current simulated time.
     pub clock: Time,
 }
 

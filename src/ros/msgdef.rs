@@ -41,16 +41,23 @@ const PRIMITIVES: &[&str] = &[
 /// A `.msg` definition that cannot be read, or a type without one.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MsgDefError {
+    /// A type name not of the form `pkg/Type`, `pkg/msg/Type` or `pkg/srv/Type`; holds it.
     #[error("type name `{0}` is not of the form pkg/Type or pkg/msg/Type")]
     TypeName(String),
+    /// The lookup has no `.msg` text for the type; holds its name.
     #[error("no .msg definition of `{0}` is known")]
     Unknown(String),
+    /// A line of a `.msg` text that is not a comment, constant or field.
     #[error("{type_name}.msg line {line}: {reason}")]
     Syntax {
+        /// `pkg/msg/Type` whose text it is.
         type_name: String,
+        /// Line number, from 1.
         line: usize,
+        /// What is wrong with the line.
         reason: String,
     },
+    /// Definitions nest deeper than rosbag2 follows (e.g. a cycle); holds the type being read.
     #[error("`{0}`: message definitions nest deeper than {MAX_DEPTH} levels")]
     TooDeep(String),
 }
@@ -98,7 +105,9 @@ pub struct FieldType {
 /// One field of a message.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Field {
+    /// Field name, as in the `.msg`.
     pub name: String,
+    /// Type of the field.
     pub field_type: FieldType,
     /// The default value as written in the `.msg` (not part of the hash).
     pub default_value: Option<String>,
@@ -109,12 +118,14 @@ pub struct Field {
 pub struct IndividualTypeDescription {
     /// `pkg/msg/Type`.
     pub type_name: String,
+    /// The fields, in the order of the `.msg`.
     pub fields: Vec<Field>,
 }
 
 /// A type and every type it references (`type_description_interfaces/msg/TypeDescription`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TypeDescription {
+    /// The type itself.
     pub type_description: IndividualTypeDescription,
     /// Sorted by `type_name`, each once.
     pub referenced_type_descriptions: Vec<IndividualTypeDescription>,

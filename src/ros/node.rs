@@ -622,14 +622,17 @@ impl<C: NodeConfig> RosNode<C> {
         }
     }
 
+    /// Logs `msg` at level info (see [`Self::log`]).
     pub fn info(&self, msg: &str) {
         self.log(LogLevel::Info, msg);
     }
 
+    /// Logs `msg` at level warn (see [`Self::log`]).
     pub fn warn(&self, msg: &str) {
         self.log(LogLevel::Warn, msg);
     }
 
+    /// Logs `msg` at level error (see [`Self::log`]).
     pub fn error(&self, msg: &str) {
         self.log(LogLevel::Error, msg);
     }

@@ -32,10 +32,18 @@ use crate::bag::{Durability, History, Liveliness, QosProfile, Reliability, RmwDu
 /// A ROS or DDS name that does not follow the rules.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum NameError {
+    /// A topic name that is not absolute, is `/` alone, ends with `/` or has an empty part.
     #[error("topic name `{name}` must be absolute (start with `/`) and not end with `/`")]
-    Topic { name: String },
+    Topic {
+        /// The topic name.
+        name: String,
+    },
+    /// A type name not of the form `pkg/msg/Type` (three parts of letters, digits, `_`).
     #[error("type name `{name}` is not of the form pkg/msg/Type")]
-    Type { name: String },
+    Type {
+        /// The type name.
+        name: String,
+    },
 }
 
 /// The DDS name of ROS topic `name` (`/a/b` -> `rt/a/b`).
@@ -89,6 +97,7 @@ pub fn is_hidden(name: &str) -> bool {
 /// options) followed by the payload, exactly as rosbag2 stores a message.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RawCdr {
+    /// The 4-byte encapsulation header, then the payload.
     pub data: Bytes,
 }
 
@@ -176,13 +185,21 @@ impl<const REP: u16> SerializerAdapter<RawCdr> for RawSerializer<REP> {
 
 /// A DDS writer of raw messages, one per encoding a topic's messages use.
 pub enum RawWriter {
+    /// Plain CDR, little endian (`CDR_LE`, `00 01`): what ROS 2 writes.
     CdrLe(DataWriter<RawCdr, RawSerializer<0x0001>>),
+    /// Plain CDR, big endian (`CDR_BE`, `00 00`).
     CdrBe(DataWriter<RawCdr, RawSerializer<0x0000>>),
+    /// CDR2, little endian (`CDR2_LE`, `00 11`).
     Cdr2Le(DataWriter<RawCdr, RawSerializer<0x0011>>),
+    /// CDR2, big endian (`CDR2_BE`, `00 10`).
     Cdr2Be(DataWriter<RawCdr, RawSerializer<0x0010>>),
+    /// XCDR2, little endian (`XCDR2_LE`, `00 07`).
     Xcdr2Le(DataWriter<RawCdr, RawSerializer<0x0007>>),
+    /// XCDR2, big endian (`XCDR2_BE`, `00 06`).
     Xcdr2Be(DataWriter<RawCdr, RawSerializer<0x0006>>),
+    /// Delimited CDR2, little endian (`D_CDR2_LE`, `00 09`).
     DCdr2Le(DataWriter<RawCdr, RawSerializer<0x0009>>),
+    /// Delimited CDR2, big endian (`D_CDR2_BE`, `00 08`).
     DCdr2Be(DataWriter<RawCdr, RawSerializer<0x0008>>),
 }
 

@@ -23,6 +23,7 @@ pub struct Window {
 }
 
 impl Window {
+    /// An empty window of the last `capacity` samples (at least 1).
     pub fn new(capacity: usize) -> Self {
         Window {
             samples: Vec::with_capacity(capacity),
@@ -33,6 +34,7 @@ impl Window {
         }
     }
 
+    /// Adds a sample, replacing the oldest when the window is full.
     pub fn push(&mut self, v: f64) {
         if self.samples.len() < self.capacity {
             self.samples.push(v);
@@ -81,10 +83,12 @@ impl Window {
 pub struct PeriodStats {
     period: f64,
     last: Option<Instant>,
+    /// Deviations |interval - period| of the recent intervals [s].
     pub deviation: Window,
 }
 
 impl PeriodStats {
+    /// For events every `period` [s], keeping the last `window` deviations.
     pub fn new(period: f64, window: usize) -> Self {
         PeriodStats {
             period,

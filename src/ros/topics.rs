@@ -2,16 +2,27 @@
 //! `edge_servo simulate` writes, the recorder of `edge_servo launch` and the README's table. The
 //! names are there without the `ros` feature too (the faults name topics by them).
 
+/// Measured joint angles of the robot, one message per interpolation cycle.
 pub const JOINT_STATES: &str = "/joint_states";
+/// Images of the flange camera, stamped with the exposure time.
 pub const IMAGE: &str = "/camera/image_raw";
+/// Calibration of the flange camera, one per image.
 pub const CAMERA_INFO: &str = "/camera/camera_info";
+/// The edge seen in each image (`edge_servo/msg/EdgeObservation`).
 pub const EDGE: &str = "/edge_servo/edge";
+/// Desired joint trajectory: n_d + 1 points at cycle spacing, one message per cycle.
 pub const DESIRED_TRAJECTORY: &str = "/edge_servo/desired_trajectory";
+/// The sensed tool path the trajectory was planned from, in the base frame.
 pub const SENSED_PATH: &str = "/edge_servo/sensed_path";
+/// The desired (smoothed) tool path of the trajectory, in the base frame.
 pub const DESIRED_PATH: &str = "/edge_servo/desired_path";
+/// Joint position commands of the forward position controller [rad], in URDF order.
 pub const COMMANDS: &str = "/forward_position_controller/commands";
+/// Status and counters of every node.
 pub const DIAGNOSTICS: &str = "/diagnostics";
+/// Log records of every node.
 pub const ROSOUT: &str = "/rosout";
+/// Simulated time (from `sim_joint_state` with `publish_clock`, or `play --clock`).
 pub const CLOCK: &str = "/clock";
 
 /// Types, QoS and bag specs of the cell's topics (the ROS side).
@@ -71,8 +82,11 @@ mod typed {
     /// One topic of the cell.
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]
     pub struct CellTopic {
+        /// Topic name, e.g. `/joint_states`.
         pub name: &'static str,
+        /// Message type, `pkg/msg/Type`.
         pub type_name: &'static str,
+        /// QoS it is published and recorded with.
         pub qos: TopicQos,
         /// Who publishes it.
         pub publisher: &'static str,

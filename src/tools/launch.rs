@@ -109,12 +109,15 @@ pub fn sim_time_args(node: &str) -> &'static str {
 /// What a launch did.
 #[derive(Debug)]
 pub struct LaunchRun {
+    /// The bag the run was recorded into (`bag` in the output directory).
     pub bag: PathBuf,
+    /// Messages recorded, over all topics.
     pub messages: u64,
     /// Each node's exit status (None: had to be killed).
     pub exits: Vec<(String, Option<i32>)>,
     /// Each node's CPU use over its life [% of one core].
     pub cpu: Vec<(String, f64)>,
+    /// Whether Ctrl-C ended the run before its passes were done.
     pub interrupted: bool,
 }
 
@@ -520,6 +523,7 @@ pub fn metrics_from_bag(
 /// What the nodes' last diagnostics of a run say about it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct CellReport {
+    /// `sim_joint_state`'s simulated robot.
     pub robot: Option<RobotReport>,
     /// `joint_feedforward`'s command stage.
     pub command: Option<CommandCounters>,
@@ -530,10 +534,15 @@ pub struct CellReport {
 /// `impedance_trajectory`'s counters of stops and resumptions.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TrajectoryReport {
+    /// Transitions from tracking or resuming into stopping.
     pub stops: u64,
+    /// Resumptions after a stop.
     pub resumes: u64,
+    /// Re-synchronisations to the robot at rest.
     pub resyncs: u64,
+    /// Times the robot left the plan.
     pub divergences: u64,
+    /// Cycles without a joint state (committed along the last plan).
     pub cycles_without_joint_state: u64,
 }
 
@@ -560,12 +569,14 @@ pub struct RobotReport {
     pub cycles_without_command: u64,
     /// ... and of these, the ones the robot ran late, catching up after it stalled itself.
     pub cycles_without_command_catching_up: u64,
-    /// How late the robot woke for its own cycles against its schedule, p99 and max [s].
+    /// How late the robot woke for its own cycles against its schedule, 99th percentile [s].
     pub wake_late_p99_s: f64,
+    /// How late the robot woke for its own cycles against its schedule, maximum [s].
     pub wake_late_max_s: f64,
     /// Times the robot's world paused because the simulator itself stalled (on the cell's
-    /// clock), and for how long in all [s].
+    /// clock).
     pub world_pauses: u64,
+    /// How long the robot's world paused in all, on the cell's clock [s].
     pub world_paused_s: f64,
 }
 

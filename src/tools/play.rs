@@ -37,14 +37,23 @@ const BEST_EFFORT_SETTLE: Duration = Duration::from_secs(1);
 /// What went wrong while playing.
 #[derive(Debug, thiserror::Error)]
 pub enum PlayError {
+    /// The bag could not be opened, or a message of it could not be read.
     #[error(transparent)]
     Bag(#[from] BagError),
+    /// The DDS participant, the player node, its publisher or `/clock` could not be created.
     #[error("DDS: {0}")]
     Dds(String),
+    /// An option is out of range or malformed: the rate, the clock rate, a remap.
     #[error("{0}")]
     Options(String),
+    /// The DDS topic or a writer of a topic of the bag could not be created.
     #[error("topic {topic}: {reason}")]
-    Topic { topic: String, reason: String },
+    Topic {
+        /// Topic name in the bag.
+        topic: String,
+        /// What could not be created, and why.
+        reason: String,
+    },
 }
 
 /// How to play.
@@ -105,27 +114,39 @@ pub fn parse_remap(text: &str) -> Result<(String, String), PlayError> {
 pub enum PlayEvent {
     /// A topic will be published, under this name, with this QoS.
     Topic {
+        /// Topic name in the bag.
         bag_topic: String,
+        /// Topic name it is published under (after `--remap`).
         published_as: String,
+        /// Type name, e.g. `sensor_msgs/msg/JointState`.
         type_name: String,
+        /// Whether the writer is reliable (else best effort).
         reliable: bool,
+        /// Whether the writer is transient local (else volatile).
         transient_local: bool,
     },
     /// Waiting for subscribers ended: the topics that have none.
     Subscribers {
+        /// Published names of the played topics without a subscriber.
         missing: Vec<String>,
     },
     /// A loop of the bag began (0, 1, ...).
     Loop(u64),
+    /// What will not be played, and why: damage, a topic not in the bag or without a type,
+    /// messages that are not CDR.
     Warning(String),
 }
 
 /// How late messages left against their deadlines.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TimingError {
+    /// Messages whose lateness was measured.
     pub count: u64,
+    /// Median lateness [s].
     pub p50_s: f64,
+    /// 99th-percentile lateness [s].
     pub p99_s: f64,
+    /// Largest lateness [s].
     pub max_s: f64,
 }
 
@@ -138,14 +159,17 @@ pub struct PlayReport {
     pub failed: u64,
     /// Messages not played: encodings ROS does not use, topics without a type.
     pub skipped: u64,
+    /// `/clock` messages published.
     pub clock_messages: u64,
     /// Loops begun.
     pub loops: u64,
+    /// How late the messages left; `None` when no message was due.
     pub timing: Option<TimingError>,
     /// Wall time from the first message's deadline to the end [s].
     pub wall_s: f64,
     /// Log time the bag spans [s].
     pub bag_s: f64,
+    /// Whether a stop request (Ctrl-C) ended the playback early.
     pub interrupted: bool,
 }
 
@@ -165,6 +189,7 @@ impl PlayReport {
         }
     }
 
+    /// Messages published, over all topics.
     pub fn messages(&self) -> u64 {
         self.published.iter().map(|(_, n)| n).sum()
     }
@@ -173,8 +198,11 @@ impl PlayReport {
 /// Wall deadlines of log times: `start + (log - first) / rate`, and back.
 #[derive(Debug, Clone, Copy)]
 pub struct Schedule {
+    /// Wall time at which the first log time is due (moved on at each loop).
     pub start: Instant,
+    /// Log time of the bag's first message [ns].
     pub first_log_ns: u64,
+    /// Speed factor: 2 plays twice as fast.
     pub rate: f64,
 }
 

@@ -49,12 +49,21 @@ use crate::ros::RosMessage;
 /// What went wrong while recording.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
+    /// The bag could not be created, written or completed.
     #[error(transparent)]
     Bag(#[from] BagError),
+    /// The DDS participant, the recorder node, the subscriber, `/clock` or the polling of the
+    /// readers failed.
     #[error("DDS: {0}")]
     Dds(String),
+    /// The DDS topic or the reader of a discovered topic could not be created.
     #[error("topic {topic}: {reason}")]
-    Topic { topic: String, reason: String },
+    Topic {
+        /// ROS topic name.
+        topic: String,
+        /// What could not be created, and why.
+        reason: String,
+    },
 }
 
 /// How to record.
@@ -95,9 +104,13 @@ impl RecordOptions {
 pub enum RecordEvent {
     /// Recording of a topic started.
     Subscribed {
+        /// ROS topic name.
         topic: String,
+        /// Type name as recorded, e.g. `sensor_msgs/msg/JointState`.
         type_name: String,
+        /// QoS profiles its publishers offer.
         offered: Vec<QosProfile>,
+        /// Whether edge_servo knows the type, so the bag has its `ros2msg` schema.
         known_type: bool,
     },
     /// Something was skipped.
@@ -107,9 +120,13 @@ pub enum RecordEvent {
 /// What was recorded on one topic.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TopicReport {
+    /// ROS topic name.
     pub name: String,
+    /// Type name as recorded, e.g. `sensor_msgs/msg/JointState`.
     pub type_name: String,
+    /// Messages written.
     pub messages: u64,
+    /// Serialized message bytes written (CDR with its encapsulation header).
     pub bytes: u64,
     /// Messages a publisher sent after its first recorded one that never reached the bag
     /// (gaps in its sequence numbers: lost on the network or dropped from a full reader
@@ -120,7 +137,9 @@ pub struct TopicReport {
 /// What a recording wrote.
 #[derive(Debug, Clone)]
 pub struct RecordReport {
+    /// The `metadata.yaml` written when the bag closed.
     pub metadata: BagMetadata,
+    /// What was recorded on each topic, in the order they were subscribed.
     pub topics: Vec<TopicReport>,
     /// From the start of recording to the stop [s].
     pub wall_s: f64,
@@ -155,8 +174,12 @@ struct Recorded {
 /// A topic seen in discovery: its type and the profiles its publishers offer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscoveredTopic {
+    /// ROS topic name (`/a/b`).
     pub name: String,
+    /// DDS type name most of its publishers announce, e.g.
+    /// `sensor_msgs::msg::dds_::JointState_`.
     pub dds_type: String,
+    /// QoS profiles its publishers of that type offer.
     pub offered: Vec<QosProfile>,
     /// `RIHS01_...` announced by a publisher, or empty.
     pub type_hash: String,

@@ -19,11 +19,17 @@ use crate::sim::SimObserver;
 
 /// What the bag needs to know about the cell.
 pub struct SimBagSetup {
+    /// The arm's joint names, in the order of the joint vectors.
     pub joint_names: Vec<String>,
+    /// Camera calibration, for `/camera/camera_info`.
     pub camera: CameraIntrinsics,
+    /// `frame_id` of the images, camera infos and edge observations.
     pub camera_frame: String,
+    /// `frame_id` of the sensed and desired paths.
     pub base_frame: String,
+    /// Tool orientation given to every pose of the sensed and desired paths.
     pub orientation: UnitQuaternion<f64>,
+    /// Time between the points of a desired trajectory [s].
     pub cycle_time: f64,
     /// Chunk compression (none by default: the camera noise makes images incompressible
     /// enough that compressing costs more time than writing).
