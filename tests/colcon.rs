@@ -10,22 +10,20 @@
 //! `EDGE_SERVO_SKIP_COLCON=1` skips them explicitly (CI never sets it). Tests on DDS use
 //! ROS_DOMAIN_IDs `common::domains::COLCON` on the loopback interface, one at a time.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::sync::Mutex;
 
 mod common;
 
 use common::domains::COLCON;
+use common::process::Logged;
+use common::python::{sourced, sourced_python};
 
 use edge_servo::cell::CellConfig;
 use edge_servo::nodes::impedance_trajectory::ImpedanceTrajectoryDiagnostics;
 use edge_servo::ros::interfaces::type_hash_of;
 use edge_servo::ros::msg::{EdgeObservation, Header, Point, Pose, Quaternion, Time};
 use edge_servo::ros::{msg_text, msgdef, RosMessage};
-use edge_servo::tools::launch::interrupt_all;
 use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
@@ -59,110 +57,13 @@ fn share(install: &Path) -> PathBuf {
     prefix(install).join("share/edge_servo")
 }
 
-/// `program args...` in a shell that has sourced `<install>/setup.bash`, from `/` (outside the
-/// repository), without EDGE_SERVO_SHARE, on `domain` and the loopback interface.
-fn sourced(install: &Path, domain: u16, program: &str) -> Command {
-    let mut cmd = Command::new("bash");
-    cmd.arg("-c")
-        .arg(r#"source "$0/setup.bash" && exec "$@""#)
-        .arg(install)
-        .arg(program)
-        .current_dir("/")
-        .env_remove("EDGE_SERVO_SHARE")
-        .env("ROS_DOMAIN_ID", domain.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .stdin(Stdio::null());
-    cmd
-}
-
-/// A Python script of tests/python with the venv and the sourced install; its JSON answer.
-fn python(install: &Path, domain: u16, script: &str, args: &[&str]) -> Value {
-    let out = sourced(install, domain, &format!("{ROOT}/scripts/venv-python"))
-        .arg(format!("{ROOT}/tests/python/{script}"))
-        .args(args)
-        .output()
-        .expect("bash and scripts/venv-python run");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "{script} {args:?} failed:\n{stdout}\n{stderr}"
-    );
-    let line = stdout.lines().last().unwrap_or_default();
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("{script} output {line:?}: {e}\n{stderr}"))
-}
-
-/// A node process whose stderr is collected; stopped with SIGINT (then killed) when dropped.
-struct NodeProcess {
-    name: String,
-    child: Option<Child>,
-    lines: Arc<Mutex<Vec<String>>>,
-}
-
-impl NodeProcess {
-    fn spawn(name: &str, mut cmd: Command) -> Self {
-        let mut child = cmd
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        let stderr = child.stderr.take().unwrap();
-        let sink = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                sink.lock().unwrap().push(line);
-            }
-        });
-        NodeProcess {
-            name: name.into(),
-            child: Some(child),
-            lines,
-        }
-    }
-
-    /// `ros2 run edge_servo <node> args...` from the install.
-    fn ros2_run(install: &Path, domain: u16, node: &str, args: &[&str]) -> Self {
-        let mut cmd = sourced(install, domain, &format!("{ROOT}/scripts/venv-python"));
-        cmd.arg(format!("{ROOT}/tests/python/ros2_run.py"))
-            .args(["edge_servo", node])
-            .args(args);
-        Self::spawn(node, cmd)
-    }
-
-    fn log(&self) -> String {
-        self.lines.lock().unwrap().join("\n")
-    }
-
-    /// The first stderr line containing `text`, waiting up to 30 s for it.
-    fn wait_for(&self, text: &str) -> String {
-        let deadline = Instant::now() + Duration::from_secs(30);
-        loop {
-            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.contains(text)) {
-                return l.clone();
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{} printed no line with {text:?}:\n{}",
-                self.name,
-                self.log()
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    /// Stops the node with SIGINT; its exit code (None: it had to be killed).
-    fn stop(&mut self) -> Option<i32> {
-        let child = self.child.take()?;
-        let stopped = interrupt_all(vec![(self.name.clone(), child)], Duration::from_secs(5));
-        stopped.into_iter().next().and_then(|(_, code)| code)
-    }
-}
-
-impl Drop for NodeProcess {
-    fn drop(&mut self) {
-        self.stop();
-    }
+/// `ros2 run edge_servo <node> args...` from the install.
+fn ros2_run(install: &Path, domain: u16, node: &str, args: &[&str]) -> Logged {
+    let mut cmd = sourced(install, domain, &format!("{ROOT}/scripts/venv-python"));
+    cmd.arg(format!("{ROOT}/tests/python/ros2_run.py"))
+        .args(["edge_servo", node])
+        .args(args);
+    Logged::spawn(node, &mut cmd)
 }
 
 /// The joints at the start of the reference motion, from the install's parameter files.
@@ -358,7 +259,7 @@ fn rust_struct_and_generated_python_type_agree_byte_for_byte() {
     for sample in samples() {
         let ours = sample.to_cdr().unwrap();
         let json = serde_json::to_string(&sample).unwrap();
-        let seen = python(
+        let seen = sourced_python(
             &install,
             COLCON[0],
             "colcon_peer.py",
@@ -409,7 +310,7 @@ fn ros2_run_edge_extractor_from_the_install_and_echo_its_edges_with_rclpy() {
     let Some(install) = install() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let domain = COLCON[1];
-    let node = NodeProcess::ros2_run(&install, domain, "edge_extractor", &[]);
+    let node = ros2_run(&install, domain, "edge_extractor", &[]);
     let exe = prefix(&install).join("lib/edge_servo/edge_extractor");
     node.wait_for(&format!("ros2_run: {}", exe.display()));
     let started = node.wait_for("started (");
@@ -428,7 +329,7 @@ fn ros2_run_edge_extractor_from_the_install_and_echo_its_edges_with_rclpy() {
     assert!(!started.contains(&format!("{ROOT}/params")), "{started}");
 
     let joints = start_joints(&install);
-    let seen = python(
+    let seen = sourced_python(
         &install,
         domain,
         "colcon_peer.py",
@@ -482,10 +383,10 @@ fn installed_impedance_trajectory_takes_edge_observations_from_rclpy() {
     let Some(install) = install() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let domain = COLCON[2];
-    let node = NodeProcess::ros2_run(&install, domain, "impedance_trajectory", &[]);
+    let node = ros2_run(&install, domain, "impedance_trajectory", &[]);
     node.wait_for("started (");
     let joints = start_joints(&install);
-    let seen = python(
+    let seen = sourced_python(
         &install,
         domain,
         "colcon_peer.py",
@@ -617,7 +518,7 @@ fn the_launch_file_starts_the_cell_from_the_install() {
         .all(|n| n["params_files"][3] == rsi.to_str().unwrap()));
 
     // Start the cell with those command lines.
-    let mut cell: Vec<NodeProcess> = nodes
+    let mut cell: Vec<Logged> = nodes
         .iter()
         .map(|n| {
             let cmd: Vec<&str> = n["cmd"]
@@ -628,7 +529,7 @@ fn the_launch_file_starts_the_cell_from_the_install() {
                 .collect();
             let mut c = sourced(&install, domain, cmd[0]);
             c.args(&cmd[1..]);
-            NodeProcess::spawn(n["name"].as_str().unwrap(), c)
+            Logged::spawn(n["name"].as_str().unwrap(), &mut c)
         })
         .collect();
     for node in &cell {

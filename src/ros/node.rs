@@ -302,6 +302,21 @@ pub fn domain_id() -> Result<u16> {
     }
 }
 
+/// Why the domain's ports may be taken, for a domain whose UDP ports (from 7400 + 250 d) lie in
+/// Linux's default ephemeral range 32768..=60999 (d = 102..=214): any process's outgoing socket
+/// may hold one of them, and a participant that cannot bind its port is not discovered. The
+/// ROS 2 documentation's advice is 0 to 101.
+pub fn ephemeral_port_overlap(domain: u16) -> Option<String> {
+    let first = 7400 + 250 * u32::from(domain);
+    (32768..=60999).contains(&first).then(|| {
+        format!(
+            "ROS_DOMAIN_ID {domain} uses UDP ports from {first}, inside Linux's ephemeral range \
+             (32768..=60999): another process's socket may take one and hide a node from \
+             discovery; choose a domain in 0..=101"
+        )
+    })
+}
+
 /// A DDS participant for one node.
 pub fn make_context() -> Result<Context> {
     let mut builder = DomainParticipantBuilder::new(domain_id()?);
@@ -489,6 +504,9 @@ impl<C: NodeConfig> RosNode<C> {
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
+        if let Some(why) = domain_id().ok().and_then(ephemeral_port_overlap) {
+            this.warn(&why);
+        }
         Ok(this)
     }
 
@@ -711,6 +729,18 @@ impl<C: NodeConfig> RosNode<C> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn domains_whose_ports_are_ephemeral_are_named() {
+        // 101: ports from 32650, below the range; 102: 32900; 214: 60900; 215: 61150.
+        for d in [0, 7, 101, 215, 232] {
+            assert_eq!(ephemeral_port_overlap(d), None, "{d}");
+        }
+        for d in [102, 150, 214] {
+            let why = ephemeral_port_overlap(d).unwrap();
+            assert!(why.contains(&format!("ROS_DOMAIN_ID {d} ")), "{why}");
+        }
+    }
 
     #[test]
     fn the_dds_watch_sees_a_watched_thread_end() {

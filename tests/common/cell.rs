@@ -23,12 +23,15 @@ pub fn binary(node: &str) -> &'static str {
 }
 
 /// A ROS_DOMAIN_ID no other test of this process took, spread by the process id so that two
-/// test runs on one host are unlikely to meet (RustDDS takes domains 0..=232).
+/// test runs on one host are unlikely to meet: one of 50..=101. Not above 101: domain d uses
+/// the UDP ports from 7400 + 250 d, and from d = 102 to 214 those lie in Linux's ephemeral
+/// range (32768..=60999), where any process's outgoing socket may hold one of them (the ROS 2
+/// documentation's advice, "The ROS_DOMAIN_ID": 0 to 101).
 pub fn fresh_domain() -> u16 {
     static NEXT: AtomicU16 = AtomicU16::new(0);
     let n = NEXT.fetch_add(1, Ordering::SeqCst);
-    let spread = (std::process::id() % 97) as u16;
-    120 + (spread + 13 * n) % 110
+    let spread = (std::process::id() % 47) as u16;
+    50 + (spread + 11 * n) % 52
 }
 
 /// Node processes on one domain.

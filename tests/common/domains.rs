@@ -1,7 +1,8 @@
 //! The ROS_DOMAIN_IDs of the tests, in one table, so that no two tests of the suite share one
 //! (RustDDS takes 0..=232; each domain uses the UDP ports 7400 + 250 d ...). Tests that start
-//! many cells take theirs from [`super::cell::fresh_domain`] (120..=229, spread by process id)
-//! instead; the fixed ones stay out of that range.
+//! many cells take theirs from [`super::cell::fresh_domain`] (50..=101, spread by process id)
+//! instead; the fixed ones stay below that range (and every domain at or below 101, outside
+//! the ephemeral ports).
 
 /// tests/python_env.rs: rclpy alone.
 pub const PYTHON_ENV: u16 = 41;

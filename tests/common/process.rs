@@ -63,3 +63,59 @@ impl Drop for Running {
         }
     }
 }
+
+/// A running child whose stderr lines are collected as they come (a node's log a test waits
+/// on); stopped like [`Running`] when dropped.
+pub struct Logged {
+    pub name: String,
+    running: Running,
+    lines: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+}
+
+impl Logged {
+    /// Spawns `c` as `name`, its stdout discarded and its stderr collected.
+    pub fn spawn(name: &str, c: &mut Command) -> Self {
+        use std::io::{BufRead, BufReader};
+        let mut running = Running::spawn(c.stdout(Stdio::null()).stderr(Stdio::piped()));
+        let stderr = running.0.as_mut().and_then(|c| c.stderr.take()).unwrap();
+        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = lines.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                sink.lock().unwrap().push(line);
+            }
+        });
+        Logged {
+            name: name.into(),
+            running,
+            lines,
+        }
+    }
+
+    /// What it printed on stderr so far.
+    pub fn log(&self) -> String {
+        self.lines.lock().unwrap().join("\n")
+    }
+
+    /// The first stderr line containing `text`, waiting up to 30 s for it.
+    pub fn wait_for(&self, text: &str) -> String {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.contains(text)) {
+                return l.clone();
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{} printed no line with {text:?}:\n{}",
+                self.name,
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// SIGINT, as Ctrl-C; the exit code (None: it had to be killed, or died of a signal).
+    pub fn stop(&mut self) -> Option<i32> {
+        self.running.stop()
+    }
+}

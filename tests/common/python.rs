@@ -38,3 +38,43 @@ pub fn venv_python(script: &str, args: &[&str], domain: Option<u16>) -> Value {
     let line = stdout.lines().last().unwrap_or_default();
     serde_json::from_str(line).unwrap_or_else(|e| panic!("{script} {args:?} printed {line:?}: {e}"))
 }
+
+/// `program args...` in a shell that has sourced `<install>/setup.bash` (a colcon install),
+/// from `/` (outside the repository), without EDGE_SERVO_SHARE, on `domain` and the loopback
+/// interface: as a user's terminal runs it.
+pub fn sourced(install: &std::path::Path, domain: u16, program: &str) -> Command {
+    let mut cmd = Command::new("bash");
+    cmd.arg("-c")
+        .arg(r#"source "$0/setup.bash" && exec "$@""#)
+        .arg(install)
+        .arg(program)
+        .current_dir("/")
+        .env_remove("EDGE_SERVO_SHARE")
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .stdin(std::process::Stdio::null());
+    cmd
+}
+
+/// Runs `tests/python/<script>` with `args` in the venv's Python with the colcon install
+/// sourced ([`sourced`]); the JSON of its last line of output.
+pub fn sourced_python(
+    install: &std::path::Path,
+    domain: u16,
+    script: &str,
+    args: &[&str],
+) -> Value {
+    let out = sourced(install, domain, &format!("{ROOT}/scripts/venv-python"))
+        .arg(format!("{ROOT}/tests/python/{script}"))
+        .args(args)
+        .output()
+        .expect("bash and scripts/venv-python run");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "{script} {args:?} failed:\n{stdout}\n{stderr}"
+    );
+    let line = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("{script} output {line:?}: {e}\n{stderr}"))
+}
