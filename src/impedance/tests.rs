@@ -344,3 +344,182 @@ fn the_acceleration_limiter_holds_the_limit_and_reports_it() {
     );
     assert_eq!(smooth, before);
 }
+
+// The equations themselves, written out here from the paper, independent of how the filter
+// computes its coefficients: a factor 2 in D/(2 T0), M/T0^2 or E fails these.
+
+/// One cycle's inputs on x: u(-1) .. u(n_i) and x(-2), x(-1), a few cm, seeded.
+fn random_inputs(seed: u64, n_i: usize) -> (Vec<f64>, [f64; 2]) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let u = (0..n_i + 2)
+        .map(|_| rng.random_range(-0.02..0.02))
+        .collect();
+    (
+        u,
+        [rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02)],
+    )
+}
+
+/// The filter's whole output x(0) .. x(n_i) on x for those inputs.
+fn whole_output(p: &ImpedanceParams, u: &[f64], history: [f64; 2]) -> Vec<f64> {
+    let mut f = ImpedanceFilter::new(p).unwrap();
+    let sensed: Vec<Vector3<f64>> = u.iter().map(|&v| Vector3::new(v, 0.0, 0.0)).collect();
+    let h = history.map(|v| Vector3::new(v, 0.0, 0.0));
+    let mut out = vec![Vector3::zeros(); p.n_i + 1];
+    f.update(&sensed, &h, &mut out);
+    out.iter().map(|v| v.x).collect()
+}
+
+/// Eq. (6)'s left side minus its right side at step i, for the path `x` (x(l) for any l).
+fn eq6_residual(p: &ImpedanceParams, x: &dyn Fn(isize) -> f64, u: f64, i: isize) -> f64 {
+    let (e, d, m, t0) = (p.e[0], p.d[0], p.m[0], p.cycle_time);
+    e * x(i)
+        + d / (2.0 * t0) * (x(i + 1) - x(i - 1))
+        + m / (t0 * t0) * (x(i + 1) - 2.0 * x(i) + x(i - 1))
+        - u
+}
+
+#[test]
+fn the_impedance_output_satisfies_eq_6_at_every_step_of_the_horizon() {
+    for (d, m) in SETTINGS {
+        let p = params(Method::Impedance, d, m);
+        for seed in 0..20 {
+            let (u, h) = random_inputs(seed, p.n_i);
+            let out = whole_output(&p, &u, h);
+            let x = |l: isize| match l {
+                -2 => h[0],
+                -1 => h[1],
+                l => out[l as usize],
+            };
+            // Run forward from x(-2), x(-1): eq. (6) at i = -1 .. n_i - 1 gives x(0) .. x(n_i).
+            for i in -1..p.n_i as isize {
+                let r = eq6_residual(&p, &x, u[(i + 1) as usize], i);
+                assert!(r.abs() < 1e-9, "D={d} seed {seed} step {i}: residual {r:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_hand_solved_impedance_case() {
+    // T0 = 0.1 s, E = 1, D = 0.2 s, M = 0.01 s^2: D/(2 T0) = 1 and M/T0^2 = 1, so eq. (6),
+    //   x(i) + (x(i+1) - x(i-1)) + (x(i+1) - 2 x(i) + x(i-1)) = u(i),
+    // is 2 x(i+1) - x(i) = u(i), i.e. x(i+1) = (u(i) + x(i)) / 2. From x(-2) = x(-1) = 0 and
+    // u(-1 .. 2) = 2, 4, 6, 8: x(0) = (2 + 0)/2 = 1, x(1) = (4 + 1)/2 = 2.5,
+    // x(2) = (6 + 2.5)/2 = 4.25.
+    let p = ImpedanceParams {
+        method: Method::Impedance,
+        d: [0.2, 0.0, 0.0],
+        m: [0.01, 0.0, 0.0],
+        n_i: 2,
+        n_d: 1,
+        cycle_time: 0.1,
+        ..Default::default()
+    };
+    let out = whole_output(&p, &[2.0, 4.0, 6.0, 8.0], [0.0, 0.0]);
+    for (got, want) in out.iter().zip([1.0, 2.5, 4.25]) {
+        assert!((got - want).abs() < 1e-12, "{out:?}");
+    }
+}
+
+/// The cost of section 3.2 for the unknowns x(0) .. x(n_i), from eqs. (8) to (10): over the
+/// path with x(-2), x(-1) given and, beyond the horizon, the sensed path extended linearly
+/// (x(l) = u(l) for l > n_i, section 3.3), the sum of the squares of
+/// `E (x(i) - u(i))`, `D/(2 T0) (x(i+1) - x(i-1))` and `M/T0^2 (x(i+1) - 2 x(i) + x(i-1))`.
+/// Summed over i = -1 .. n_i + 6: terms further out involve only known values (constants).
+fn cost_3_2(p: &ImpedanceParams, u: &[f64], h: [f64; 2], unknowns: &[f64]) -> f64 {
+    let n_i = p.n_i as isize;
+    let u_at = |l: isize| {
+        if l <= n_i {
+            u[(l + 1) as usize]
+        } else {
+            let (a, b) = (u[(n_i + 1) as usize], u[n_i as usize]);
+            a + (l - n_i) as f64 * (a - b)
+        }
+    };
+    let x = |l: isize| match l {
+        -2 => h[0],
+        -1 => h[1],
+        l if l <= n_i => unknowns[l as usize],
+        l => u_at(l),
+    };
+    let (e, d, m, t0) = (p.e[0], p.d[0], p.m[0], p.cycle_time);
+    (-1..=n_i + 6)
+        .map(|i| {
+            let eq8 = e * (x(i) - u_at(i));
+            let eq9 = d / (2.0 * t0) * (x(i + 1) - x(i - 1));
+            let eq10 = m / (t0 * t0) * (x(i + 1) - 2.0 * x(i) + x(i - 1));
+            eq8 * eq8 + eq9 * eq9 + eq10 * eq10
+        })
+        .sum()
+}
+
+/// The cost's gradient by central differences (exact for a quadratic, up to rounding).
+fn cost_gradient(p: &ImpedanceParams, u: &[f64], h: [f64; 2], x: &[f64]) -> Vec<f64> {
+    let step = 1e-4;
+    (0..x.len())
+        .map(|j| {
+            let (mut a, mut b) = (x.to_vec(), x.to_vec());
+            a[j] += step;
+            b[j] -= step;
+            (cost_3_2(p, u, h, &a) - cost_3_2(p, u, h, &b)) / (2.0 * step)
+        })
+        .collect()
+}
+
+#[test]
+fn the_modified_output_minimises_the_cost_of_eqs_8_to_10() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let max_abs = |g: &[f64]| g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for (d, m) in SETTINGS {
+        let p = params(Method::Modified, d, m);
+        for seed in 0..10 {
+            let (u, h) = random_inputs(seed, p.n_i);
+            let out = whole_output(&p, &u, h);
+            // The gradient vanishes at the output, against its size at the sensed path itself.
+            let at_output = max_abs(&cost_gradient(&p, &u, h, &out));
+            let at_sensed = max_abs(&cost_gradient(&p, &u, h, &u[1..]));
+            assert!(
+                at_output < 1e-7 * at_sensed,
+                "D={d} seed {seed}: gradient {at_output:e} (at the sensed path {at_sensed:e})"
+            );
+            // And no perturbation lowers the cost.
+            let best = cost_3_2(&p, &u, h, &out);
+            for _ in 0..50 {
+                let moved: Vec<f64> = out
+                    .iter()
+                    .map(|v| v + rng.random_range(-1e-4..1e-4))
+                    .collect();
+                let c = cost_3_2(&p, &u, h, &moved);
+                assert!(c >= best * (1.0 - 1e-12), "D={d} seed {seed}: {c} < {best}");
+            }
+        }
+    }
+}
+
+#[test]
+fn on_a_ramp_the_impedance_method_lags_by_d_and_the_modified_one_not_at_all() {
+    // x = v (t - L) in eq. (6) with E = 1: the second difference vanishes and the central
+    // difference is v, so v (t - L) + D v = v t: the lag L is D. 3.2 follows a straight line
+    // exactly. (Measured: both to within 1e-11 s.)
+    let v = 0.0005; // m per cycle
+    let ramp = |l: isize| v * l as f64;
+    for (d, m) in SETTINGS {
+        for method in [Method::Impedance, Method::Modified] {
+            let mut f = ImpedanceFilter::new(&params(method, d, m)).unwrap();
+            let (x, _) = closed_loop(&mut f, ramp, 300);
+            let k = 299;
+            let lag = (ramp(k as isize) - x[k]) / v * 0.012;
+            let (want, tolerance) = match method {
+                Method::Impedance => (d, 1e-3 * d),
+                _ => (0.0, 1e-9),
+            };
+            assert!(
+                (lag - want).abs() <= tolerance,
+                "{method} D={d}: lag {lag:.4} s, expected {want} s"
+            );
+        }
+    }
+}
