@@ -21,20 +21,13 @@ use edge_servo::nodes::joint_feedforward::{Arrival, FeedforwardNode, Reply};
 use edge_servo::ros::convert::{command_message, seconds, JointOrder};
 use edge_servo::ros::msg::{Float64MultiArray, JointState, JointTrajectory, Time};
 use edge_servo::ros::node::{reliable_qos, RosNode};
-use edge_servo::ros::timing::PeriodStats;
+use edge_servo::ros::timing::{wall_ns, PeriodStats};
 use edge_servo::ros::topics;
 use edge_servo::tools::trace::Trace;
 use futures::{select, FutureExt, StreamExt};
 
 fn main() -> ExitCode {
     edge_servo::ros::node::main_of("joint_feedforward", run)
-}
-
-/// The system clock [ns since the epoch], as DDS source timestamps are.
-fn wall_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i64)
 }
 
 fn run() -> Result<()> {

@@ -18,18 +18,11 @@ use edge_servo::nodes::sim_joint_state::SimJointState;
 use edge_servo::ros::convert::{time, JointOrder};
 use edge_servo::ros::msg::{Clock, Float64MultiArray, JointState};
 use edge_servo::ros::node::{sensor_qos_depth, RosNode};
-use edge_servo::ros::timing::{sleep_until, PeriodStats, Window};
+use edge_servo::ros::timing::{sleep_until, wall_ns, PeriodStats, Window};
 use edge_servo::ros::topics;
 
 fn main() -> ExitCode {
     edge_servo::ros::node::main_of("sim_joint_state", run)
-}
-
-/// The system clock [ns since the epoch], as DDS source timestamps are.
-fn wall_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i64)
 }
 
 fn run() -> Result<()> {

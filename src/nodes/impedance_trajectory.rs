@@ -321,7 +321,7 @@ impl TrajectoryNode {
                     Health::error("stopped: no edge ahead; resuming when an image shows it")
                 }),
                 (mode == Mode::Resuming).then(|| Health::warn("resuming along the reference")),
-                reason.clone().map(Health::warn),
+                reason.map(Health::warn),
             ],
             Health::ok("tracking"),
         );
@@ -450,10 +450,8 @@ mod tests {
     use crate::nodes::diagnostics::Level;
 
     fn node() -> (TrajectoryNode, JointVector) {
-        let share = crate::cell::source_share_dir();
-        let cell = CellConfig::from_share_dir(&share).unwrap();
-        let c: ImpedanceTrajectoryConfig =
-            crate::config::load(&share, "impedance_trajectory", &[], &[]).unwrap();
+        let (c, cell): (ImpedanceTrajectoryConfig, _) =
+            crate::nodes::shipped("impedance_trajectory");
         let node =
             TrajectoryNode::new(&c.trajectory, &c.prediction, &c.supervision, &cell, 0.02).unwrap();
         (node, cell.start)

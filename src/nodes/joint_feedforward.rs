@@ -1607,10 +1607,8 @@ mod node_tests {
     const T0: f64 = 0.012;
 
     fn node(output: CommandOutput) -> (FeedforwardNode, JointVector) {
-        let share = crate::cell::source_share_dir();
-        let cell = CellConfig::from_share_dir(&share).unwrap();
-        let mut config: JointFeedforwardConfig =
-            crate::config::load(&share, "joint_feedforward", &[], &[]).unwrap();
+        let (mut config, cell): (JointFeedforwardConfig, _) =
+            crate::nodes::shipped("joint_feedforward");
         config.output = output;
         (FeedforwardNode::new(&config, &cell).unwrap(), cell.start)
     }

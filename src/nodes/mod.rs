@@ -14,6 +14,17 @@ pub const NODES: [&str; 5] = [
 ];
 
 pub mod diagnostics;
+
+/// For the nodes' tests: `node`'s parameters as shipped (the source tree's parameter files) and
+/// the cell they describe.
+#[cfg(test)]
+fn shipped<T: serde::de::DeserializeOwned + serde::Serialize + Default>(
+    node: &str,
+) -> (T, crate::cell::CellConfig) {
+    let share = crate::cell::source_share_dir();
+    let cell = crate::cell::CellConfig::from_share_dir(&share).unwrap();
+    (crate::config::load(&share, node, &[], &[]).unwrap(), cell)
+}
 pub mod edge_extractor;
 pub mod impedance_trajectory;
 pub mod joint_feedforward;

@@ -220,9 +220,8 @@ mod tests {
     use crate::nodes::diagnostics::Level;
 
     fn camera() -> (SimCamera, JointVector) {
+        let (config, cell): (SimCameraConfig, _) = crate::nodes::shipped("sim_camera");
         let share = crate::cell::source_share_dir();
-        let cell = CellConfig::from_share_dir(&share).unwrap();
-        let config: SimCameraConfig = crate::config::load(&share, "sim_camera", &[], &[]).unwrap();
         (SimCamera::new(&config, &cell, &share).unwrap(), cell.start)
     }
 

@@ -186,10 +186,7 @@ mod tests {
     use crate::nodes::diagnostics::Level;
 
     fn robot() -> (SimJointState, JointVector) {
-        let share = crate::cell::source_share_dir();
-        let cell = CellConfig::from_share_dir(&share).unwrap();
-        let config: SimJointStateConfig =
-            crate::config::load(&share, "sim_joint_state", &[], &[]).unwrap();
+        let (config, cell): (SimJointStateConfig, _) = crate::nodes::shipped("sim_joint_state");
         (SimJointState::new(&config, &cell).unwrap(), cell.start)
     }
 

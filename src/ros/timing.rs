@@ -4,6 +4,13 @@
 
 use std::time::{Duration, Instant};
 
+/// The system clock [ns since the epoch], as DDS source timestamps are (0 before the epoch).
+pub fn wall_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
 /// Sleeps until `deadline` (returns at once if it has passed).
 pub fn sleep_until(deadline: Instant) {
     let now = Instant::now();

@@ -16,16 +16,10 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::ros::timing::Window;
+use crate::ros::timing::{wall_ns, Window};
 
 /// The trace of one node, or nothing when tracing is off.
 pub struct Trace(Option<BufWriter<File>>);
-
-fn wall_ns() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i64)
-}
 
 impl Trace {
     /// Opens `<EDGE_SERVO_TRACE_DIR>/<node>.csv` if the variable is set.
