@@ -76,29 +76,71 @@ fn measure(layout: &Layout, render: RenderParams) -> Stats {
     s
 }
 
+/// Bounds in mm per layout and rendering: (distance RMS, distance max, x error RMS, x error
+/// max). Each is 2 to 3 times what was measured (`cargo test --release --test accuracy --
+/// --nocapture`, 2026-12-17, in the comment beside it: the same four numbers). The maxima sit
+/// at the vertices, where the blur of the corner moves the sub-pixel peak; the RMS is the
+/// paper's 0.1 mm class on every layout. Rendering is seeded, so the numbers are exact from run
+/// to run: a bound that fails means the sensing changed.
+const BOUNDS: [(&str, &str, [f64; 4]); 8] = [
+    // 0.0140 / 0.343 / 0.0142 / 0.349
+    ("figure1", "noise-free", [0.035, 0.7, 0.035, 0.7]),
+    // 0.0398 / 0.347 / 0.0403 / 0.354
+    ("figure1", "noisy", [0.1, 0.7, 0.1, 0.7]),
+    // 0.0141 / 0.540 / 0.0179 / 0.795
+    ("sheets", "noise-free", [0.035, 1.1, 0.045, 1.6]),
+    // 0.0416 / 0.721 / 0.0499 / 1.121
+    ("sheets", "noisy", [0.1, 1.5, 0.12, 2.2]),
+    // 0.0017 / 0.011 / 0.0018 / 0.012
+    ("curve", "noise-free", [0.005, 0.03, 0.005, 0.03]),
+    // 0.0359 / 0.145 / 0.0386 / 0.169
+    ("curve", "noisy", [0.09, 0.3, 0.1, 0.35]),
+    // 0.0087 / 0.320 / 0.0011 / 0.004 (x at fixed y leaves the step's scan lines out)
+    ("step", "noise-free", [0.025, 0.65, 0.003, 0.01]),
+    // 0.0372 / 0.342 / 0.0362 / 0.139
+    ("step", "noisy", [0.09, 0.7, 0.09, 0.3]),
+];
+
 #[test]
 fn shipped_layouts_are_sensed_within_the_paper_accuracy() {
     println!(
         "| layout | images | points | distance RMS / max [mm] | x error at fixed y RMS / max [mm] |"
     );
     println!("| --- | --- | --- | --- | --- |");
-    for name in ["sheets", "curve", "step"] {
+    let mut failures = Vec::new();
+    for (name, label, bound) in BOUNDS {
         let path = format!("{}/params/layouts/{name}.yaml", env!("CARGO_MANIFEST_DIR"));
         let layout = Layout::load(&path).unwrap();
-        for (label, params, bound) in [
-            ("noise-free", RenderParams::default(), 1e-4),
-            ("noisy", RenderParams::realistic(42), 3e-4),
-        ] {
-            let s = measure(&layout, params);
-            println!(
-                "| {name} {label} | 13 | {} | {:.4} / {:.3} | {:.4} / {:.3} |",
-                s.n,
-                s.rms_d() * 1e3,
-                s.max_d * 1e3,
-                s.rms_x() * 1e3,
-                s.max_x * 1e3
-            );
-            assert!(s.rms_d() < bound, "{name} {label}: RMS {} m", s.rms_d());
+        let params = match label {
+            "noise-free" => RenderParams::default(),
+            _ => RenderParams::realistic(42),
+        };
+        let s = measure(&layout, params);
+        let got = [
+            s.rms_d() * 1e3,
+            s.max_d * 1e3,
+            s.rms_x() * 1e3,
+            s.max_x * 1e3,
+        ];
+        println!(
+            "| {name} {label} | 13 | {} | {:.4} / {:.3} | {:.4} / {:.3} |",
+            s.n, got[0], got[1], got[2], got[3]
+        );
+        assert!(
+            s.nx * 10 > s.n * 9,
+            "{name} {label}: only {} of {} points have an x error",
+            s.nx,
+            s.n
+        );
+        for ((what, g), b) in ["distance RMS", "distance max", "x RMS", "x max"]
+            .iter()
+            .zip(got)
+            .zip(bound)
+        {
+            if g.is_nan() || g >= b {
+                failures.push(format!("{name} {label}: {what} {g:.4} mm, bound {b} mm"));
+            }
         }
     }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
