@@ -14,13 +14,13 @@
 #   scripts/regenerate-sample-bag.sh
 #
 # tests/sample_bag.rs replays bags/sample the same way and compares with bags/sample_expected.
-# Runs on ROS_DOMAIN_ID 175 (or $ROS_DOMAIN_ID) on the loopback interface.
+# Runs on ROS_DOMAIN_ID 45 (or $ROS_DOMAIN_ID) on the loopback interface.
 set -euo pipefail
 
 SCRIPT_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd -P)"
 REPO="$(dirname "$SCRIPT_DIR")"
 cd "$REPO"
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-175}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-45}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export EDGE_SERVO_SHARE="$REPO"
 

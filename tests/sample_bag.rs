@@ -26,6 +26,10 @@ use common::process::Running;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+/// How far an edge point of the replay may be from the same image's point in the expected
+/// replay and in simulate [m] (the README's figure).
+const EDGE_TOLERANCE: f64 = 1e-9;
+
 fn bin(name: &str) -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_edge_servo"))
         .parent()
@@ -145,9 +149,17 @@ fn edge_difference(a: &EdgeObservation, b: &EdgeObservation) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Largest joint position difference over the points both trajectories have [rad].
+/// Largest joint position difference over the trajectories' points [rad]; infinite unless
+/// both have the same joints, the same number of points and the same time_from_start at each
+/// (a trajectory cut short or retimed is a different trajectory, not a close one).
 fn trajectory_difference(a: &JointTrajectory, b: &JointTrajectory) -> f64 {
-    if a.joint_names != b.joint_names || a.points.is_empty() || b.points.is_empty() {
+    if a.joint_names != b.joint_names
+        || a.points.is_empty()
+        || a.points.len() != b.points.len()
+        || a.points.iter().zip(&b.points).any(|(p, q)| {
+            p.time_from_start != q.time_from_start || p.positions.len() != q.positions.len()
+        })
+    {
         return f64::INFINITY;
     }
     a.points
@@ -249,7 +261,7 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
                     b.reason
                 )
             },
-            1e-9,
+            EDGE_TOLERANCE,
         );
         let t = agreement(
             &trajectories(reference),
@@ -260,7 +272,8 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
         );
         eprintln!(
             "against {what}: edges {}/{} matched, {} the same, max difference {:.3e} m; \
-             trajectories {}/{} matched, {} the same, difference median {:.3e} max {:.3e} rad",
+             trajectories {}/{} matched, {} the same, difference median {:.3e} p75 {:.3e} \
+             p90 {:.3e} p99 {:.3e} max {:.3e} rad",
             e.matched,
             e.expected,
             e.same,
@@ -269,12 +282,16 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
             t.expected,
             t.same,
             t.quantile(0.5),
+            t.quantile(0.75),
+            t.quantile(0.9),
+            t.quantile(0.99),
             t.max_difference
         );
         results.push((what, e, t));
     }
     for (what, e, t) in &results {
-        // Every image gives the same edge as in the expected replay and in simulate.
+        // Every image gives the same edge as in the expected replay and in simulate, to
+        // EDGE_TOLERANCE (the README states it; measured 0 and 4.4e-16 m).
         assert!(e.expected > 50, "{what}: {} edges", e.expected);
         assert_eq!(e.matched, e.expected, "{what}: edges missing");
         assert_eq!(e.same, e.matched, "{what}: edges differ: {:?}", e.unlike);
@@ -289,13 +306,30 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
     // cycle an observation shapes depends on when it arrives: simulate takes it at the first
     // cycle after it is ready, a node replans the current cycle on arrival, and an image
     // published 2 ms before a joint state may, a little late over DDS, shape the next cycle
-    // instead. So: 3/4 of the cycles to 1 mrad (0.6 mm at the tool), half to 0.1 mrad, all
-    // to 50 mrad (the first observation's correction). A path a cycle off is 13 mrad off.
+    // instead: that trajectory is then about one cycle's motion off. So: 90 % of the cycles to
+    // 1 mrad (0.6 mm at the tool), half to 0.1 mrad, and none further off than one cycle's
+    // motion (the largest joint step between two points of the expected trajectories) plus
+    // 1 mrad. Measured 2026-12-17 (`cargo test --release --test sample_bag -- --nocapture`):
+    // against the expected replay median 1.2e-5, p90 6.0e-5, max 1.3e-3 rad; against simulate
+    // median 3e-8, p90 5.1e-6, max 5.1e-5 rad; one cycle's motion as printed below.
+    let one_cycle = trajectories(&expected)
+        .values()
+        .flat_map(|t| {
+            t.points
+                .windows(2)
+                .map(|w| trajectory_step(&w[0].positions, &w[1].positions))
+        })
+        .fold(0.0, f64::max);
+    eprintln!("one cycle's motion: at most {one_cycle:.3e} rad");
+    assert!(
+        one_cycle > 1e-3,
+        "the sample does not move: {one_cycle} rad"
+    );
     for (what, _, t) in &results {
-        let p75 = t.quantile(0.75);
+        let p90 = t.quantile(0.9);
         assert!(
-            p75 < 1e-3,
-            "{what}: 75 % of the cycles within {p75:.3e} rad"
+            p90 < 1e-3,
+            "{what}: 90 % of the cycles within {p90:.3e} rad"
         );
         assert!(
             t.quantile(0.5) < 1e-4,
@@ -303,9 +337,18 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
             t.quantile(0.5)
         );
         assert!(
-            t.max_difference < 0.05,
-            "{what}: {:.3e} rad",
-            t.max_difference
+            t.max_difference < one_cycle + 1e-3,
+            "{what}: {:.3e} rad, more than one cycle's motion ({one_cycle:.3e} rad) and 1 mrad: {:?}",
+            t.max_difference,
+            t.unlike
         );
     }
+}
+
+/// Largest joint difference between two joint vectors [rad].
+fn trajectory_step(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }

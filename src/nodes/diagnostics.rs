@@ -206,4 +206,43 @@ mod tests {
         assert!(Level::Error > Level::Warn && Level::Warn > Level::Ok);
         assert_eq!(Level::Stale.byte(), 3);
     }
+
+    /// The tests read reports through `DiagnosticStatus::decode` into the node's struct: a
+    /// value that is missing, renamed or no longer a number must fail the decode, not read as 0.
+    #[test]
+    fn a_missing_or_renamed_value_fails_the_decode() {
+        use crate::nodes::edge_extractor::EdgeExtractorDiagnostics;
+        use crate::ros::msg::DiagnosticStatus;
+        let mut report = EdgeExtractorDiagnostics::default();
+        report.counters.observations_valid = 7;
+        let status = |values| DiagnosticStatus {
+            values,
+            ..Default::default()
+        };
+        let values = DiagnosticStatus::key_values(&report);
+        assert!(values.iter().any(|kv| kv.key == "observations_valid"));
+        let back: EdgeExtractorDiagnostics = status(values.clone()).decode().unwrap();
+        assert_eq!(back, report);
+
+        let missing = values
+            .iter()
+            .filter(|kv| kv.key != "observations_valid")
+            .cloned()
+            .collect();
+        assert_eq!(status(missing).decode::<EdgeExtractorDiagnostics>(), None);
+        let mut renamed = values.clone();
+        for kv in &mut renamed {
+            if kv.key == "observations_valid" {
+                kv.key = "valid_observations".into();
+            }
+        }
+        assert_eq!(status(renamed).decode::<EdgeExtractorDiagnostics>(), None);
+        let mut text = values;
+        for kv in &mut text {
+            if kv.key == "observations_valid" {
+                kv.value = "many".into();
+            }
+        }
+        assert_eq!(status(text).decode::<EdgeExtractorDiagnostics>(), None);
+    }
 }
