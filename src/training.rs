@@ -408,7 +408,7 @@ mod tests {
     }
 
     #[test]
-    fn learned_feedforward_cuts_the_tracking_error_tenfold() {
+    fn learned_feedforward_cuts_the_tracking_error_by_more_than_400() {
         let c = cell();
         let robot = SimRobotParams::default();
         let out = learn_on_simulator(&c, &robot, &TrainingParams::default(), 2).unwrap();
@@ -416,7 +416,15 @@ mod tests {
         let before = out.before_learning.cartesian_rms_m;
         let after = out.after_learning.cartesian_rms_m;
         assert!(before < none, "initial gains {before} vs none {none}");
-        assert!(after * 10.0 < none, "learned {after} m vs none {none} m");
+        // Measured (`cargo test --release --lib learned_feedforward -- --nocapture`; the
+        // simulator is deterministic): none 4.40e-2 m, initial gains 9.63e-3 m (4.6x), learned
+        // 5.84e-5 m (754x). Bounds at about half of each.
+        eprintln!(
+            "none {none:.3e} m, initial gains {before:.3e} m, learned {after:.3e} m: {:.0}x",
+            none / after
+        );
+        assert!(before * 2.0 < none, "initial gains {before} vs none {none}");
+        assert!(after * 400.0 < none, "learned {after} m vs none {none} m");
         for j in 0..N_JOINTS {
             let (n, a) = (
                 out.without_feedforward.joint_rms_rad[j],
