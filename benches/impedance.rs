@@ -1,10 +1,14 @@
 //! One impedance filter update (n_i = 50, three axes) and one whole control cycle without the
-//! camera (sensed path, filter, acceleration limit, IK of the n_d + 1 points, feedforward).
+//! camera (sensed path, filter, acceleration limit, IK of the n_d + 1 points, feedforward),
+//! twice, from the same kind of state: on a straight edge, where the filtered path is within the
+//! acceleration limit and the limit's QP (clarabel) is not called, and at a vertex of a zigzag
+//! edge (explicit control: the limit binds and the QP solves; checked before it is timed).
+//! Each iteration runs the cycle on a copy of the generator taken in that state.
 //! Run: `cargo bench --bench impedance`.
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use edge_servo::cell::{source_share_dir, CellConfig};
 use edge_servo::feedforward::{FeedforwardGains, JointFeedforward};
 use edge_servo::impedance::{ImpedanceFilter, ImpedanceParams, Method};
@@ -35,7 +39,6 @@ fn filter(c: &mut Criterion) {
 fn control_cycle(c: &mut Criterion) {
     let cell = CellConfig::from_share_dir(source_share_dir()).expect("cell");
     let params = TrajectoryParams::default();
-    let mut g = TrajectoryGenerator::new(&params, &cell).expect("generator");
     let names = cell.model.joint_names();
     let gains: FeedforwardGains = edge_servo::params::load_node_params(
         &[source_share_dir().join("params/joint_feedforward.yaml")],
@@ -44,17 +47,63 @@ fn control_cycle(c: &mut Criterion) {
     )
     .expect("gains");
     let ff = JointFeedforward::new(&gains, &names).expect("feedforward");
-    let x_edge = cell.reference.state(0.0).position.x + 0.01;
-    c.bench_function("control_cycle_filter_ik_feedforward", |b| {
-        b.iter(|| {
-            // A fresh observation every cycle keeps the generator tracking.
-            let (first, positions) = g.sample_steps(10);
-            let xs: Vec<Option<f64>> = positions.iter().map(|_| Some(x_edge)).collect();
-            g.observe(first, &xs);
-            let out = g.update();
-            ff.command(&out.joints[0], &out.joints[1..])
-        })
-    });
+    let x0 = cell.reference.state(0.0).position.x;
+    // Straight: the edge 10 mm off the reference. Zigzag: +-10 mm with a vertex every 0.1 m of
+    // y (a slope change of 0.4, 23 m/s^2 for explicit control at 0.7 m/s), followed exactly.
+    let straight = move |_: f64| Some(x0 + 0.01);
+    let zigzag = move |y: f64| {
+        let phase = (y / 0.1).rem_euclid(2.0);
+        Some(x0 + 0.01 * (1.0 - 2.0 * (phase - 1.0).abs()))
+    };
+    let explicit = TrajectoryParams {
+        filter: ImpedanceParams {
+            method: Method::Explicit,
+            ..params.filter.clone()
+        },
+        ..params.clone()
+    };
+    for (name, params, edge, binds) in [
+        (
+            "control_cycle_filter_ik_feedforward",
+            &params,
+            &straight as &dyn Fn(f64) -> Option<f64>,
+            false,
+        ),
+        (
+            "control_cycle_filter_ik_feedforward_limit_binding",
+            &explicit,
+            &zigzag,
+            true,
+        ),
+    ] {
+        let mut g = TrajectoryGenerator::new(params, &cell).expect("generator");
+        let extra = g.extra_steps(params.filter.cycle_time);
+        // Run until the first cycle (after a second of tracking) whose x limit is as wanted,
+        // and keep the state just before it.
+        let mut state = None;
+        for k in 0..2000 {
+            let before = g.clone();
+            g.observe_edge(edge, extra);
+            if k > 80 && g.update().limited[0] == binds {
+                state = Some(before);
+                break;
+            }
+        }
+        let state = state.unwrap_or_else(|| panic!("{name}: no cycle with limited = {binds}"));
+        c.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || state.clone(),
+                |g| {
+                    // A fresh observation every cycle keeps the generator tracking.
+                    g.observe_edge(edge, extra);
+                    let out = g.update();
+                    assert_eq!(out.limited[0], binds);
+                    ff.command(&out.joints[0], &out.joints[1..])
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
 }
 
 criterion_group!(benches, filter, control_cycle);
