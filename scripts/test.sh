@@ -11,6 +11,10 @@
 #
 # EDGE_SERVO_COLCON_WS=DIR keeps the colcon workspace in DIR (default: a temporary one,
 # removed at the end).
+#
+# A test that cannot run on this machine (the two-host test without root, say) prints
+# `SKIPPED <test>: <why>`; the skips are counted and listed at the end. EDGE_SERVO_NO_SKIPS=1
+# (`.ci/run` sets it) makes every skip a failure: CI runs everything.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -23,16 +27,25 @@ cargo fmt --check
 cargo clippy --release --all-targets --locked -- -D warnings
 cargo clippy --release --all-targets --locked --no-default-features -- -D warnings
 
-if [ -n "${EDGE_SERVO_COLCON_WS:-}" ]; then
-    ws="$EDGE_SERVO_COLCON_WS"
-else
-    tmp="$(mktemp -d "${TMPDIR:-/tmp}/edge_servo_colcon.XXXXXX")"
-    trap 'rm -rf "$tmp"' EXIT
-    ws="$tmp/ws"
-fi
+tmp="$(mktemp -d "${TMPDIR:-/tmp}/edge_servo_test.XXXXXX")"
+trap 'rm -rf "$tmp"' EXIT
+export EDGE_SERVO_SKIP_LOG="$tmp/skipped"
+: > "$EDGE_SERVO_SKIP_LOG"
+ws="${EDGE_SERVO_COLCON_WS:-$tmp/ws}"
 scripts/colcon-build.sh "$ws"
 export EDGE_SERVO_COLCON_INSTALL="$ws/install"
 
 cargo test --release --locked --no-default-features --lib
 cargo test --release --locked --no-default-features --doc
 cargo test --release --locked "$@"
+
+skipped="$(wc -l < "$EDGE_SERVO_SKIP_LOG")"
+if [ "$skipped" -gt 0 ]; then
+    echo "scripts/test.sh: $skipped test(s) SKIPPED:"
+    cat "$EDGE_SERVO_SKIP_LOG"
+    if [ "${EDGE_SERVO_NO_SKIPS:-}" = 1 ]; then
+        exit 1
+    fi
+else
+    echo "scripts/test.sh: every test ran (0 skipped)"
+fi

@@ -12,8 +12,9 @@
 //!   bound, the motion goes on; the numbers are printed (docs/measurements.md reports them).
 //!
 //! It needs root (network namespaces, nftables) and `ip` and `nft` (Debian's iproute2 and
-//! nftables; `scripts/test.sh` installs them when it runs as root, as in CI). Elsewhere it says
-//! why it did not run, unless EDGE_SERVO_REQUIRE_NETNS=1 makes that a failure.
+//! nftables; `scripts/test.sh` installs them when it runs as root, as in CI). Elsewhere it is
+//! SKIPPED with the reason (`common::skip`), which fails the run under EDGE_SERVO_NO_SKIPS=1
+//! (CI).
 
 mod common;
 
@@ -213,10 +214,7 @@ fn launch_split(hosts: &Hosts, domain: u16, name: &str, passes: usize) -> Run {
 #[test]
 fn the_cell_across_two_hosts_with_packet_loss() {
     if let Err(why) = can_run() {
-        if std::env::var("EDGE_SERVO_REQUIRE_NETNS").is_ok_and(|v| v == "1") {
-            panic!("EDGE_SERVO_REQUIRE_NETNS=1, but this test cannot run here: {why}");
-        }
-        eprintln!("the two-host test did not run: {why}");
+        common::skip("two_hosts", &why);
         return;
     }
     let passes = 3;

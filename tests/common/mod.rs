@@ -15,6 +15,29 @@ use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+/// Records that `test` did not run because this machine lacks what it needs (`why`: a tool, a
+/// permission, an install skipped on purpose). It writes `SKIPPED <test>: <why>` to the
+/// process's stderr directly, past the harness's capture, so that it shows in a passing run,
+/// and appends the line to the file `$EDGE_SERVO_SKIP_LOG` when set: `scripts/test.sh` counts
+/// and lists the skips at its end. With `EDGE_SERVO_NO_SKIPS=1` (set by `.ci/run`: CI runs
+/// everything) it panics instead, so a skip fails the run.
+pub fn skip(test: &str, why: &str) {
+    use std::io::Write;
+    let line = format!("SKIPPED {test}: {why}");
+    if std::env::var("EDGE_SERVO_NO_SKIPS").is_ok_and(|v| v == "1") {
+        panic!("{line} (EDGE_SERVO_NO_SKIPS=1: every test must run here)");
+    }
+    let _ = writeln!(std::io::stderr(), "{line}");
+    if let Some(log) = std::env::var_os("EDGE_SERVO_SKIP_LOG") {
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .unwrap_or_else(|e| panic!("EDGE_SERVO_SKIP_LOG {log:?}: {e}"));
+        writeln!(file, "{line}").unwrap_or_else(|e| panic!("EDGE_SERVO_SKIP_LOG {log:?}: {e}"));
+    }
+}
+
 /// The bag as mcap-ros2-support and rosbags decode it agrees with ours: each message's topic,
 /// log time and header stamp.
 pub fn python_readers_agree(bag: &Path) {
