@@ -74,11 +74,10 @@ fn run() -> Result<()> {
                 }
                 _ = tick.next() => {
                     node.poll_clock();
-                    if let Some(c) = node.poll_config() {
-                        if let Err(e) = extractor.set_params(&c.edge, c.plane_z) {
-                            node.warn(&format!("edge parameters not applied: {e}"));
-                        }
-                    }
+                    node.apply_config(|c| match extractor.set_params(&c.edge, c.plane_z) {
+                        Ok(()) => Ok(format!("edge parameters changed; work plane z {} m", c.plane_z)),
+                        Err(e) => Err(format!("edge parameters not applied: {e}")),
+                    });
                 }
             }
             // Every waiting image whose pose is known now, or that waited too long.
@@ -94,11 +93,9 @@ fn run() -> Result<()> {
                 ));
                 latency.push(clock() - arrived);
             }
-            if node.report_due() {
-                let silent = last_image.map(|t| clock() - t);
-                let (health, report) = extractor.diagnostics(silent, latency.percentiles());
-                node.report(&health, &report);
-            }
+            node.report_when_due(|| {
+                extractor.diagnostics(last_image.map(|t| clock() - t), latency.percentiles())
+            });
         }
     });
     drop((images, infos, joints, edges));

@@ -109,29 +109,27 @@ fn run() -> Result<()> {
                 }
                 _ = tick.next() => {
                     node.poll_clock();
-                    if let Some(c) = node.poll_config() {
+                    node.apply_config(|c| {
+                        let f = &c.trajectory.filter;
                         match state.set_params(&c.trajectory, &c.prediction, &c.supervision) {
-                            Ok(()) => node.info(&format!(
-                                "parameters changed: method {}, D {:?}, M {:?}",
-                                c.trajectory.filter.method, c.trajectory.filter.d, c.trajectory.filter.m
-                            )),
-                            Err(e) => node.warn(&format!("parameters not applied: {e}")),
+                            Ok(()) => Ok(format!("parameters changed: method {}, D {:?}, M {:?}", f.method, f.d, f.m)),
+                            Err(e) => Err(format!("parameters not applied: {e}")),
                         }
-                    }
+                    });
                 }
             }
             // A change of mode is reported at once.
             if state.changed() {
                 node.report_soon();
             }
-            if node.report_due() {
-                let (health, report) = state.diagnostics(
-                    last_joint_state.map(|t| t.elapsed().as_secs_f64()),
-                    observed_at.map(|t| t.elapsed().as_secs_f64()),
+            node.report_when_due(|| {
+                let since = |t: Option<Instant>| t.map(|t| t.elapsed().as_secs_f64());
+                state.diagnostics(
+                    since(last_joint_state),
+                    since(observed_at),
                     compute.percentiles(),
-                );
-                node.report(&health, &report);
-            }
+                )
+            });
         }
     });
     drop((edges, joints, trajectories, sensed_paths, desired_paths));

@@ -124,19 +124,14 @@ fn run() -> Result<()> {
             }
             next_housekeeping = now + 0.1;
             node.poll_clock();
-            if let Some(c) = node.poll_config() {
-                match ff.set_gains(&c.gains, &names) {
-                    Ok(()) => node.info(&format!(
-                        "feedforward gains changed; guard [rad/s^2]: {:?}",
-                        guard(&ff)
-                    )),
-                    Err(e) => node.warn(&format!("gains not applied: {e}")),
-                }
-            }
-            if node.report_due() {
-                let (health, report) = ff.diagnostics(now, out.period.deviation.percentiles());
-                node.report(&health, &report);
-            }
+            node.apply_config(|c| match ff.set_gains(&c.gains, &names) {
+                Ok(()) => Ok(format!(
+                    "feedforward gains changed; guard [rad/s^2]: {:?}",
+                    guard(&ff)
+                )),
+                Err(e) => Err(format!("gains not applied: {e}")),
+            });
+            node.report_when_due(|| ff.diagnostics(now, out.period.deviation.percentiles()));
         }
     });
     drop(out);

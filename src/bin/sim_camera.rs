@@ -68,10 +68,7 @@ fn run() -> Result<()> {
                 data: camera.pixels().to_vec(),
             });
         }
-        if node.report_due() {
-            let (health, report) = camera.diagnostics(render_time.percentiles());
-            node.report(&health, &report);
-        }
+        node.report_when_due(|| camera.diagnostics(render_time.percentiles()));
         std::thread::sleep(Duration::from_micros(500));
     }
     node.shutdown()

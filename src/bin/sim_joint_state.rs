@@ -104,14 +104,13 @@ fn run() -> Result<()> {
         // Without the cell's clock, the missed cycles run at once.
         robot.end_cycle(stalled && clock.is_none());
 
-        if node.report_due() {
-            let (health, report) = robot.diagnostics(
+        node.report_when_due(|| {
+            robot.diagnostics(
                 answer_latency.percentiles(),
                 wake.deviation.percentiles(),
                 lateness.percentiles(),
-            );
-            node.report(&health, &report);
-        }
+            )
+        });
     }
     node.shutdown()
 }

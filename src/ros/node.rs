@@ -614,6 +614,18 @@ impl<C: NodeConfig> RosNode<C> {
         })
     }
 
+    /// Hands the parameters, when they changed since the last call, to `apply`, which takes them
+    /// (`Ok`: what changed, logged at info) or refuses them (`Err`: why, logged at warn; the
+    /// node goes on with what it had).
+    pub fn apply_config(&mut self, apply: impl FnOnce(&C) -> std::result::Result<String, String>) {
+        if let Some(c) = self.poll_config() {
+            match apply(&c) {
+                Ok(changed) => self.info(&changed),
+                Err(why) => self.warn(&why),
+            }
+        }
+    }
+
     /// Logs to stderr and `/rosout` at `level`, if the log level lets it through.
     pub fn log(&self, level: LogLevel, msg: &str) {
         if level < self.args.log_level {
@@ -701,6 +713,18 @@ impl<C: NodeConfig> RosNode<C> {
             &health.message,
             DiagnosticStatus::key_values(values),
         );
+    }
+
+    /// Publishes the report `make` gives when one is due (see [`Self::report_due`] and
+    /// [`Self::report`]); `make` runs only then.
+    pub fn report_when_due<T: serde::Serialize>(
+        &mut self,
+        make: impl FnOnce() -> (crate::nodes::diagnostics::Health, T),
+    ) {
+        if self.report_due() {
+            let (health, values) = make();
+            self.report(&health, &values);
+        }
     }
 
     /// Leaves the ROS graph cleanly: endpoints, node, spinner, then the participant, with a short
