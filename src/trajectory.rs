@@ -169,12 +169,16 @@ pub struct CycleOutput {
     pub ik_error: Option<(usize, IkError)>,
 }
 
-/// Counters for diagnostics.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+/// Counters for diagnostics. In a report beside the node's own `cycles` and `observations`
+/// (`crate::nodes::impedance_trajectory`), these two are `generator_cycles` and
+/// `generator_observations`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TrajectoryCounters {
     /// Cycles committed, planned or skipped.
+    #[serde(rename = "generator_cycles")]
     pub cycles: u64,
     /// Images that showed the edge for at least one step.
+    #[serde(rename = "generator_observations")]
     pub observations: u64,
     /// Cycles in which the committed step's acceleration was at the limit (any axis).
     pub accel_limit_hits: u64,

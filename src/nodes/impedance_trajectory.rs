@@ -78,7 +78,8 @@ impl SupervisionParams {
 }
 
 /// What `impedance_trajectory` reports once a second: the node's counters, the generator's
-/// (but its `cycles` and `observations`, which the node counts itself), and its state.
+/// (its `cycles` and `observations` as `generator_cycles` and `generator_observations`), and
+/// its state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImpedanceTrajectoryDiagnostics {
     /// What the node did so far.
@@ -86,7 +87,7 @@ pub struct ImpedanceTrajectoryDiagnostics {
     pub node: TrajectoryNodeCounters,
     /// What the generator did so far.
     #[serde(flatten)]
-    pub generator: GeneratorCounters,
+    pub generator: TrajectoryCounters,
     /// The generator's state: tracking, stopping, stopped or resuming.
     pub mode: crate::trajectory::Mode,
     /// Planning, or waiting for the robot to come to rest.
@@ -100,42 +101,6 @@ pub struct ImpedanceTrajectoryDiagnostics {
     pub seconds_since_observation: Option<f64>,
     /// Planning one cycle.
     pub compute_p50_p99_max_us: Percentiles,
-}
-
-/// The generator's [`TrajectoryCounters`] but the two the node counts itself.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct GeneratorCounters {
-    /// Cycles in which the committed step's acceleration was at the limit (any axis).
-    pub accel_limit_hits: u64,
-    /// Cycles in which the limit changed the committed step (at the limit, or anticipating it).
-    pub accel_limited_cycles: u64,
-    /// Steps of the horizon filled in because the camera did not see them.
-    pub unseen_steps: u64,
-    /// Cycles in which IK failed at some step of the horizon.
-    pub ik_failures: u64,
-    /// Transitions from tracking or resuming into stopping.
-    pub stops: u64,
-    /// Resumptions after a stop.
-    pub resumes: u64,
-    /// Cycles committed along the last plan without planning (their joint states came late).
-    pub cycles_skipped: u64,
-    /// Re-synchronisations to the robot at rest.
-    pub resyncs: u64,
-}
-
-impl From<&TrajectoryCounters> for GeneratorCounters {
-    fn from(g: &TrajectoryCounters) -> Self {
-        GeneratorCounters {
-            accel_limit_hits: g.accel_limit_hits,
-            accel_limited_cycles: g.accel_limited_cycles,
-            unseen_steps: g.unseen_steps,
-            ik_failures: g.ik_failures,
-            stops: g.stops,
-            resumes: g.resumes,
-            cycles_skipped: g.cycles_skipped,
-            resyncs: g.resyncs,
-        }
-    }
 }
 
 /// The node's state beyond the generator's mode.
@@ -327,7 +292,7 @@ impl TrajectoryNode {
         );
         let report = ImpedanceTrajectoryDiagnostics {
             node: self.counters,
-            generator: self.generator.counters().into(),
+            generator: *self.generator.counters(),
             mode,
             supervision: self.state,
             method: self.generator.params().filter.method,

@@ -10,8 +10,8 @@
 //! serves never depends on when the trajectory happened to arrive.
 //!
 //! - **Fresh**: the trajectory planned for this tick is here.
-//! - **Bridged**: it is late or lost; the previous trajectory's preview (n_d + 1 points, 192 ms
-//!   at 12 ms) still covers the tick.
+//! - **Bridged**: it is late or lost; the previous trajectory's preview (n_d + 1 points, 180 ms
+//!   ahead at 12 ms) still covers the tick.
 //! - **Stopping**: the preview ran out. Every trajectory is extended beyond its last point by a
 //!   controlled stop: the joints go on along the direction of its last segment and decelerate
 //!   together (the velocity vector scales down linearly, so the joint-space path keeps its
