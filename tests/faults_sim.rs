@@ -4,7 +4,8 @@
 //! five nodes:
 //! - no command the stage sends steps beyond the guard's bound (second difference over
 //!   consecutive ticks);
-//! - a stall shorter than the preview (192 ms) changes the mean edge distance by under 10 %;
+//! - a stall shorter than the preview (180 ms: n_d = 15 cycles ahead) changes the mean edge
+//!   distance by under 10 %;
 //! - a longer one ends in a controlled stop (of the arm by the command stage, or along the
 //!   reference when the edge was lost; a stalled robot pauses its world instead), and the motion
 //!   resumes: the cell goes on.
@@ -84,7 +85,7 @@ fn stalls_of_every_node_are_bridged_or_end_in_a_controlled_stop_and_the_cell_goe
                 r.counters.resumes,
                 r.missed_answers
             ));
-            if ms < 192 {
+            if ms < 180 {
                 assert!((ratio - 1.0).abs() < 0.10, "{ratio}; {what}");
             }
             match (node, ms) {
