@@ -48,9 +48,12 @@ fn control_cycle(c: &mut Criterion) {
     .expect("gains");
     let ff = JointFeedforward::new(&gains, &names).expect("feedforward");
     let x0 = cell.reference.state(0.0).position.x;
-    // Straight: the edge 10 mm off the reference. Zigzag: +-10 mm with a vertex every 0.1 m of
-    // y (a slope change of 0.4, 23 m/s^2 for explicit control at 0.7 m/s), followed exactly.
-    let straight = move |_: f64| Some(x0 + 0.01);
+    // Straight: the edge under the reference, the path it asks for within every limit, so the
+    // limit's QP is not called (seen by instrumenting `limit_acceleration`, 2026-12-17: with
+    // the edge 10 mm off the reference instead, the approach still called it at every cycle a
+    // second later). Zigzag: +-10 mm with a vertex every 0.1 m of y (a slope change of 0.4,
+    // 23 m/s^2 for explicit control at 0.7 m/s), followed exactly.
+    let straight = move |_: f64| Some(x0);
     let zigzag = move |y: f64| {
         let phase = (y / 0.1).rem_euclid(2.0);
         Some(x0 + 0.01 * (1.0 - 2.0 * (phase - 1.0).abs()))
