@@ -70,6 +70,17 @@ fn run() -> Result<()> {
         } else {
             time(t_start + k as f64 * period)
         };
+        if node.use_sim_time() && clock.is_none() && stamp.to_nanos() == 0 {
+            // Following /clock, and none has come yet: no time to stamp a joint state with.
+            // The cycles start when it comes (without a burst of the ones waited through).
+            node.report_when_due(|| {
+                let p = (answer_latency.percentiles(), wake.deviation.percentiles());
+                robot.diagnostics(p.0, p.1, lateness.percentiles())
+            });
+            std::thread::sleep(Duration::from_secs_f64(period));
+            origin = Instant::now() - Duration::from_secs_f64(k as f64 * period);
+            continue;
+        }
         if let Some(c) = &clock {
             let _ = c.publish(Clock { clock: stamp });
         }
