@@ -7,7 +7,8 @@
 //!
 //! The install is `$EDGE_SERVO_COLCON_INSTALL`, else `<repo>/target/colcon_ws/install` (the
 //! script's default); without one every test fails and says how to make it.
-//! `EDGE_SERVO_SKIP_COLCON=1` skips them explicitly (CI never sets it). Tests on DDS use
+//! `EDGE_SERVO_SKIP_COLCON=1` skips them explicitly, each SKIPPED and counted (`common::skip`;
+//! under EDGE_SERVO_NO_SKIPS=1, as in CI, a failure). Tests on DDS use
 //! ROS_DOMAIN_IDs `common::domains::COLCON` on the loopback interface, one at a time.
 
 use std::path::{Path, PathBuf};
@@ -20,6 +21,7 @@ use common::process::Logged;
 use common::python::{sourced, sourced_python};
 
 use edge_servo::cell::CellConfig;
+use edge_servo::config::{self, EdgeExtractorConfig};
 use edge_servo::nodes::impedance_trajectory::ImpedanceTrajectoryDiagnostics;
 use edge_servo::ros::interfaces::type_hash_of;
 use edge_servo::ros::msg::{EdgeObservation, Header, Point, Pose, Quaternion, Time};
@@ -32,7 +34,9 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// The colcon install space, or `None` when the tests are skipped on purpose.
 fn install() -> Option<PathBuf> {
     if std::env::var_os("EDGE_SERVO_SKIP_COLCON").is_some_and(|v| v == "1") {
-        eprintln!("colcon tests skipped: EDGE_SERVO_SKIP_COLCON=1");
+        // libtest names the thread of a test after it.
+        let test = std::thread::current().name().unwrap_or("colcon").to_owned();
+        common::skip(&test, "EDGE_SERVO_SKIP_COLCON=1");
         return None;
     }
     let dir = std::env::var_os("EDGE_SERVO_COLCON_INSTALL")
@@ -333,7 +337,15 @@ fn ros2_run_edge_extractor_from_the_install_and_echo_its_edges_with_rclpy() {
         &install,
         domain,
         "colcon_peer.py",
-        &["echo", "--joints", &joints, "--seconds", "20"],
+        &[
+            "echo",
+            "--joints",
+            &joints,
+            "--seconds",
+            "20",
+            "--params",
+            params.to_str().unwrap(),
+        ],
     );
     assert_eq!(
         seen["types"],
@@ -372,6 +384,22 @@ fn ros2_run_edge_extractor_from_the_install_and_echo_its_edges_with_rclpy() {
         .map(|k| q[k].as_f64().unwrap().powi(2))
         .sum();
     assert!((norm - 1.0).abs() < 1e-9, "{q}");
+    // The computed answer: the peer back-projects every point of every valid observation from
+    // its pixel (pixel_u, pixel_v) with the message's camera_pose and the K of the camera_info
+    // it publishes onto the work plane z = plane_z of the installed edge_extractor.yaml (numpy;
+    // the pixels are float32 on the wire, 3e-5 px or 3e-8 m at most). They must agree to 0.1 mm.
+    let extractor: EdgeExtractorConfig =
+        config::load(&share(&install), "edge_extractor", &[], &[]).unwrap();
+    assert_eq!(seen["plane_z"], extractor.plane_z, "{seen}");
+    let total = seen["points"].as_u64().unwrap();
+    assert!(total >= 20 * 100, "{seen}");
+    assert_eq!(seen["back_projected"].as_u64().unwrap(), total, "{seen}");
+    let error = seen["back_projection_max_error_m"].as_f64().unwrap();
+    eprintln!("back-projection: {total} points, max error {error:e} m");
+    assert!(
+        error < 1e-4,
+        "edge points {error} m off the back-projection of their pixels"
+    );
     let mut node = node;
     assert_eq!(node.stop(), Some(0), "{}", node.log());
 }

@@ -7,7 +7,8 @@ environment.
 
   cdr SAMPLE_JSON RUST_HEX    serialize_message() of the sample, the offsets of its alignment
                               padding, and the sample decoded from the Rust bytes
-  echo --joints Q             feed edge_extractor (as cell_peer.py feed) and echo /edge_servo/edge
+  echo --joints Q             feed edge_extractor (as cell_peer.py feed) and echo /edge_servo/edge,
+                              each valid one's points back-projected from their pixels here
   publish --joints Q --x X    publish joint states and EdgeObservations of an edge at x = X, echo
                               /diagnostics and /edge_servo/sensed_path
 """
@@ -21,11 +22,13 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+import numpy as np
 import rclpy
 from cell_peer import JOINTS, RELIABLE, camera_info, collect_diagnostics, edge_image
 
 # The generated type: this import is what the colcon build must make possible.
 from edge_servo.msg import EdgeObservation
+from feedforward_check import node_parameters
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
 from rosidl_parser import definition as idl
@@ -133,6 +136,28 @@ def joint_state(node, q):
     return js
 
 
+def back_project(k, pose, us, vs, plane_z):
+    """Where the viewing rays of the pixels (us, vs) meet the plane z = plane_z of base_link,
+    for a pinhole camera with the camera matrix k (row-major 3 x 3, no distortion) at `pose`
+    (geometry_msgs/Pose of camera_optical_frame in base_link): numpy, from the message's fields
+    and K only."""
+    K = np.array(k, dtype=float).reshape(3, 3)
+    pix = np.stack([np.asarray(us, dtype=float), np.asarray(vs, dtype=float), np.ones(len(us))])
+    rays = np.linalg.solve(K, pix)  # optical frame, z = 1
+    x, y, z, w = (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
+    n = np.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    R = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+    o = np.array([pose.position.x, pose.position.y, pose.position.z])
+    d = R @ rays
+    t = (plane_z - o[2]) / d[2]
+    return (o[:, None] + d * t).T
+
+
 def echo(args):
     """What `ros2 topic echo /edge_servo/edge` prints, from a running edge_extractor fed with
     joint states, camera info and edge images."""
@@ -142,7 +167,12 @@ def echo(args):
     js_pub = node.create_publisher(JointState, '/joint_states', RELIABLE)
     img_pub = node.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data)
     info_pub = node.create_publisher(CameraInfo, '/camera/camera_info', qos_profile_sensor_data)
-    seen = {'count': 0, 'valid': 0, 'first_valid': None, 'reasons': [], 'types': []}
+    seen = {'count': 0, 'valid': 0, 'first_valid': None, 'reasons': [], 'types': [],
+            'points': 0, 'back_projected': 0, 'back_projection_max_error_m': None}
+    # The calibration this peer publishes and the work plane the node puts the edge on.
+    k = camera_info(node, node.get_clock().now().to_msg()).k
+    plane_z = float(node_parameters(args.params, 'edge_extractor')['plane_z']) if args.params else 0.0
+    seen['plane_z'] = plane_z
 
     def on_edge(msg):
         seen['count'] += 1
@@ -150,6 +180,14 @@ def echo(args):
             seen['valid'] += 1
             if seen['first_valid'] is None:
                 seen['first_valid'] = to_plain(msg)
+            points = np.array([[p.x, p.y, p.z] for p in msg.points])
+            ours = back_project(k, msg.camera_pose, msg.pixel_u, msg.pixel_v, plane_z)
+            seen['points'] += len(points)
+            if len(ours) == len(points) and len(points):
+                err = float(np.abs(ours - points).max())
+                seen['back_projected'] += len(points)
+                prev = seen['back_projection_max_error_m']
+                seen['back_projection_max_error_m'] = err if prev is None else max(prev, err)
         elif len(seen['reasons']) < 5:
             seen['reasons'].append(msg.reason)
 
@@ -229,6 +267,7 @@ def main():
     p.add_argument('--joints', required=True)
     p.add_argument('--seconds', type=float, default=10.0)
     p.add_argument('--enough', type=int, default=20, help='stop after this many valid ones')
+    p.add_argument('--params', default='', help="the package's params/ (edge_extractor's plane_z)")
     p = sub.add_parser('publish')
     p.add_argument('--joints', required=True)
     p.add_argument('--x', type=float, default=0.66)
