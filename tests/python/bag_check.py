@@ -12,7 +12,16 @@ Run by tests/bag_python.rs through scripts/venv-python:
     bag_check.py write BAG_DIR EXPECTED_JSON VERSION COMPRESSION
         Writes a rosbag2 bag (MCAP storage, metadata version 8 or 9, chunk compression
         'none' or 'zstd') with rosbags and the Jazzy types, and the values written to
-        EXPECTED_JSON, for edge_servo's BagReader to check.
+        EXPECTED_JSON, for edge_servo's BagReader to check; under "serialized", per topic, the
+        CDR bytes rosbags serialised (hex, in log-time order), for what `edge_servo play`
+        delivers to rclpy (tests/bag_cli.rs).
+    bag_check.py expect BAG_DIR EXPECTED_JSON
+        Reads a bag (edge_servo's recording) with rosbags, deserialises every message with the
+        types of the bag's own definitions and serialises it again with rosbags; the stored
+        bytes must be those, but for up to 3 zero bytes of padding. Writes EXPECTED_JSON:
+        {"topics": {topic: [{"log_time": ns, "size": bytes, "padded_sha256": SHA-256 of the
+        bytes zero-padded to a multiple of 4}]}}, in log-time order, for tests/bag_cli.rs to
+        compare with what rclpy received (RustDDS pads each payload to 4 bytes).
     bag_check.py typehash MSG_FILE OUT_DIR
         Runs the Jazzy rosidl generator (rosidl_adapter + rosidl_generator_type_description)
         on an edge_servo .msg and prints the RIHS01 hash of its type description JSON.
@@ -26,6 +35,7 @@ Exit status 0 when all checks pass; failures are printed one per line.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import pathlib
@@ -234,6 +244,7 @@ def write(bag_dir: str, expected_json: str, version: str, compression: str) -> N
     if compression == 'zstd':
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     messages = []
+    serialized = {'/joint_states': [], '/camera/image_raw': [], '/chatter': []}
     with writer:
         conns = {
             '/joint_states': writer.add_connection(
@@ -265,17 +276,49 @@ def write(bag_dir: str, expected_json: str, version: str, compression: str) -> N
                 items.append(('/chatter', String(data=f'hello {k}')))
             for topic, msg in items:
                 conn = conns[topic]
-                writer.write(conn, t, store.serialize_cdr(msg, conn.msgtype))
+                data = store.serialize_cdr(msg, conn.msgtype)
+                writer.write(conn, t, data)
                 messages.append({'topic': topic, 'type': conn.msgtype, 'log_time': t,
                                  'value': plain(msg)})
+                serialized[topic].append(bytes(data).hex())
         topics = {
             topic: {'type': conn.msgtype, 'hash': conn.digest,
                     'count': sum(1 for m in messages if m['topic'] == topic),
                     'qos': [qos_names(q) for q in conn.ext.offered_qos_profiles]}
             for topic, conn in conns.items()
         }
-    pathlib.Path(expected_json).write_text(json.dumps({'messages': messages, 'topics': topics}))
+    pathlib.Path(expected_json).write_text(
+        json.dumps({'messages': messages, 'topics': topics, 'serialized': serialized}))
     print(f'rosbags wrote {len(messages)} messages (version {version}, {compression})')
+
+
+def expect(bag_dir: str, expected_json: str) -> None:
+    """rosbags' own serialisation of every message of a bag, as digests (see the module doc)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    out: dict[str, list] = {}
+    with Reader(pathlib.Path(bag_dir)) as reader:
+        typestore = get_typestore(Stores.EMPTY)
+        types = {}
+        for conn in reader.connections:
+            types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        typestore.register(types)
+        for conn in reader.connections:
+            out.setdefault(conn.topic, [])
+        for conn, log_time, raw in reader.messages():
+            data = bytes(typestore.serialize_cdr(typestore.deserialize_cdr(raw, conn.msgtype), conn.msgtype))
+            raw = bytes(raw)
+            where = f'{conn.topic} message {len(out[conn.topic])} (log time {log_time})'
+            if raw[:len(data)] != data or len(raw) - len(data) > 3 or any(raw[len(data):]):
+                fail(f'{where}: stored {len(raw)} bytes, rosbags serialises {len(data)} other bytes')
+            padded = data + bytes(-len(data) % 4)
+            out[conn.topic].append({'log_time': log_time, 'size': len(data),
+                                    'padded_sha256': hashlib.sha256(padded).hexdigest()})
+    for messages in out.values():
+        messages.sort(key=lambda m: m['log_time'])
+    pathlib.Path(expected_json).write_text(json.dumps({'topics': out}))
+    print('rosbags serialised ' + ', '.join(f'{t}: {len(m)}' for t, m in sorted(out.items())))
 
 
 def typehash(msg_file: str, out_dir: str) -> None:
@@ -329,8 +372,8 @@ def summary(bag_dir: str) -> None:
 
 
 def main(argv: list[str]) -> int:
-    commands = {'read': (read, 2), 'write': (write, 4), 'typehash': (typehash, 2),
-                'summary': (summary, 1)}
+    commands = {'read': (read, 2), 'write': (write, 4), 'expect': (expect, 2),
+                'typehash': (typehash, 2), 'summary': (summary, 1)}
     if len(argv) < 2 or argv[1] not in commands or len(argv) - 2 != commands[argv[1]][1]:
         print(__doc__, file=sys.stderr)
         return 2
