@@ -209,6 +209,7 @@ mod tests {
 
     /// The tests read reports through `DiagnosticStatus::decode` into the node's struct: a
     /// value that is missing, renamed or no longer a number must fail the decode, not read as 0.
+    #[cfg(feature = "ros")]
     #[test]
     fn a_missing_or_renamed_value_fails_the_decode() {
         use crate::nodes::edge_extractor::EdgeExtractorDiagnostics;
