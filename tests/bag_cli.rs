@@ -345,12 +345,22 @@ fn play_into_rclpy(
 /// aligned; RustDDS does not flag the padding in the encapsulation options, so readers get it;
 /// CDR decoders ignore it).
 fn same_messages(received: &[Vec<u8>], expected: &[Vec<u8>], topic: &str) {
-    let same = |got: &[u8], want: &[u8]| {
+    same_sequence(received, expected, topic, |got, want| {
         let padding = (4 - want.len() % 4) % 4;
         got.len() == want.len() + padding
             && got[..want.len()] == want[..]
             && got[want.len()..].iter().all(|b| *b == 0)
-    };
+    });
+}
+
+/// `received` is `expected` message for message by `same`: when counts differ, the panic lists
+/// the expected messages that never arrived; otherwise the first pair that differs.
+fn same_sequence<G: std::fmt::Debug, W: std::fmt::Debug>(
+    received: &[G],
+    expected: &[W],
+    topic: &str,
+    same: impl Fn(&G, &W) -> bool,
+) {
     if received.len() != expected.len() {
         let missing: Vec<usize> = (0..expected.len())
             .filter(|&i| !received.iter().any(|got| same(got, &expected[i])))
@@ -364,7 +374,7 @@ fn same_messages(received: &[Vec<u8>], expected: &[Vec<u8>], topic: &str) {
     for (i, (got, want)) in received.iter().zip(expected).enumerate() {
         assert!(
             same(got, want),
-            "{topic}: message {i} differs:\n{got:?}\n{want:?}"
+            "{topic}: message {i} received is not the bag's message {i}:\n{got:?}\n{want:?}"
         );
     }
 }
@@ -555,26 +565,12 @@ fn same_as_rosbags(
             .as_array()
             .unwrap_or_else(|| panic!("{topic} is not in the bag"));
         let got = &received[topic];
-        let same = |g: &Value, w: &Value| {
+        same_sequence(got, want, topic, |g: &Value, w: &Value| {
             let size = w["size"].as_u64().unwrap();
             g["size"].as_u64() == Some(size + (4 - size % 4) % 4)
                 && g["sha256"] == w["padded_sha256"]
-        };
-        if got.len() != want.len() {
-            let missing: Vec<usize> = (0..want.len())
-                .filter(|&i| !got.iter().any(|g| same(g, &want[i])))
-                .collect();
-            panic!(
-                "{topic}: {} messages received, {} in the bag; missing: {missing:?}",
-                got.len(),
-                want.len()
-            );
-        }
-        for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            assert!(
-                same(g, w),
-                "{topic}: message {i} received is not the bag's message {i}: {g} {w}"
-            );
+        });
+        for (g, w) in got.iter().zip(want) {
             a.log_ns.push(w["log_time"].as_i64().unwrap());
             a.callback_s.push(g["t"].as_f64().unwrap());
             a.received_s

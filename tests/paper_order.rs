@@ -47,26 +47,8 @@ fn the_paper_comparison_keeps_its_order() {
     let t0 = setup.trajectory.trajectory.filter.cycle_time;
     let limit_x = setup.trajectory.trajectory.max_acceleration[0];
     let variants = sweep::paper_variants();
-    // Two threads, as `sweep --jobs 2`: the runs are independent and deterministic.
-    let runs: Vec<(Metrics, f64, f64)> = std::thread::scope(|scope| {
-        let halves: Vec<_> = [0, 1]
-            .map(|h| {
-                let (setup, variants) = (&setup, &variants);
-                scope.spawn(move || {
-                    variants
-                        .iter()
-                        .enumerate()
-                        .filter(|(i, _)| i % 2 == h)
-                        .map(|(i, v)| (i, run(setup, v)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .into_iter()
-            .collect();
-        let mut all: Vec<_> = halves.into_iter().flat_map(|h| h.join().unwrap()).collect();
-        all.sort_by_key(|(i, _)| *i);
-        all.into_iter().map(|(_, r)| r).collect()
-    });
+    // Seven short deterministic runs: a second in all, in sequence.
+    let runs: Vec<(Metrics, f64, f64)> = variants.iter().map(|v| run(&setup, v)).collect();
     for (v, (m, peak_x, peak_edge)) in variants.iter().zip(&runs) {
         println!(
             "{:<28} edge {:.3} mm  lag {:+.4} s  limit hits {:>4}  peak x'' {:.3} m/s^2 (edge {:.0})",

@@ -165,8 +165,7 @@ fn trajectory_difference(a: &JointTrajectory, b: &JointTrajectory) -> f64 {
     a.points
         .iter()
         .zip(&b.points)
-        .flat_map(|(p, q)| p.positions.iter().zip(&q.positions))
-        .map(|(x, y)| (x - y).abs())
+        .map(|(p, q)| max_joint_difference(&p.positions, &q.positions))
         .fold(0.0, f64::max)
 }
 
@@ -317,7 +316,7 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
         .flat_map(|t| {
             t.points
                 .windows(2)
-                .map(|w| trajectory_step(&w[0].positions, &w[1].positions))
+                .map(|w| max_joint_difference(&w[0].positions, &w[1].positions))
         })
         .fold(0.0, f64::max);
     eprintln!("one cycle's motion: at most {one_cycle:.3e} rad");
@@ -346,7 +345,7 @@ fn the_sample_bag_replays_through_the_nodes_as_expected() {
 }
 
 /// Largest joint difference between two joint vectors [rad].
-fn trajectory_step(a: &[f64], b: &[f64]) -> f64 {
+fn max_joint_difference(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
         .map(|(x, y)| (x - y).abs())

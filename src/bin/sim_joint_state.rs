@@ -64,19 +64,23 @@ fn run() -> Result<()> {
     let t_start = node.now();
     while node.running() {
         node.poll_clock();
+        node.report_when_due(|| {
+            robot.diagnostics(
+                answer_latency.percentiles(),
+                wake.deviation.percentiles(),
+                lateness.percentiles(),
+            )
+        });
         let k = robot.cycle();
-        let stamp = if node.use_sim_time() && clock.is_none() {
+        let follows_clock = node.use_sim_time() && clock.is_none();
+        let stamp = if follows_clock {
             node.stamp()
         } else {
             time(t_start + k as f64 * period)
         };
-        if node.use_sim_time() && clock.is_none() && stamp.to_nanos() == 0 {
+        if follows_clock && stamp.to_nanos() == 0 {
             // Following /clock, and none has come yet: no time to stamp a joint state with.
             // The cycles start when it comes (without a burst of the ones waited through).
-            node.report_when_due(|| {
-                let p = (answer_latency.percentiles(), wake.deviation.percentiles());
-                robot.diagnostics(p.0, p.1, lateness.percentiles())
-            });
             std::thread::sleep(Duration::from_secs_f64(period));
             origin = Instant::now() - Duration::from_secs_f64(k as f64 * period);
             continue;
@@ -114,14 +118,6 @@ fn run() -> Result<()> {
         }
         // Without the cell's clock, the missed cycles run at once.
         robot.end_cycle(stalled && clock.is_none());
-
-        node.report_when_due(|| {
-            robot.diagnostics(
-                answer_latency.percentiles(),
-                wake.deviation.percentiles(),
-                lateness.percentiles(),
-            )
-        });
     }
     node.shutdown()
 }

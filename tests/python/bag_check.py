@@ -153,9 +153,20 @@ def qos_names(qos) -> dict:
     }
 
 
+def _typestore(reader):
+    """A rosbags typestore of the message definitions the bag itself carries."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    typestore = get_typestore(Stores.EMPTY)
+    types = {}
+    for conn in reader.connections:
+        types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+    typestore.register(types)
+    return typestore
+
+
 def read_with_rosbags(bag_dir: pathlib.Path, expected: dict) -> None:
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     with Reader(bag_dir) as reader:
         if reader.message_count != len(expected['messages']):
@@ -166,11 +177,7 @@ def read_with_rosbags(bag_dir: pathlib.Path, expected: dict) -> None:
             fail(f'rosbags: end_time {reader.end_time}, want {expected["end"] + 1}')
         if reader.ros_distro != 'jazzy':
             fail(f'rosbags: ros_distro {reader.ros_distro!r}')
-        typestore = get_typestore(Stores.EMPTY)
-        types = {}
-        for conn in reader.connections:
-            types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
-        typestore.register(types)
+        typestore = _typestore(reader)
         for conn in reader.connections:
             want = expected['topics'].get(conn.topic)
             if want is None:
@@ -295,15 +302,10 @@ def write(bag_dir: str, expected_json: str, version: str, compression: str) -> N
 def expect(bag_dir: str, expected_json: str) -> None:
     """rosbags' own serialisation of every message of a bag, as digests (see the module doc)."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     out: dict[str, list] = {}
     with Reader(pathlib.Path(bag_dir)) as reader:
-        typestore = get_typestore(Stores.EMPTY)
-        types = {}
-        for conn in reader.connections:
-            types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
-        typestore.register(types)
+        typestore = _typestore(reader)
         for conn in reader.connections:
             out.setdefault(conn.topic, [])
         for conn, log_time, raw in reader.messages():
