@@ -12,7 +12,8 @@
 #      and the share/*/cmake/*__rosidl_generator_pyExport.cmake files, which carry the wheel
 #      builder's include paths (/opt/python/cp311-cp311/... for Python.h and numpy), are
 #      rewritten to this machine's;
-#   3. WORKSPACE/src/edge_servo: a symlink to this repository;
+#   3. WORKSPACE/src/edge_servo: a symlink to this repository, and WORKSPACE/src/rcl_interfaces:
+#      composition_interfaces from vendor/ (launch_ros imports it; it is not on the registry);
 #   4. colcon build. Its CMake step runs `cargo build --release --bins` into CARGO_TARGET_DIR
 #      (default: <repo>/target, the one `cargo test` uses), so the Rust is compiled once.
 #
@@ -38,7 +39,7 @@ die() { echo "[colcon-build] ERROR: $*" >&2; exit 1; }
 trap 'rc=$?; echo "[colcon-build] ERROR: command failed (exit $rc) at line $LINENO: $BASH_COMMAND" >&2; exit $rc' ERR
 
 case "${1:-}" in
-    -h|--help) sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,26p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     -*) die "unknown option '$1' (try --help)" ;;
 esac
 [ $# -le 1 ] || die "usage: scripts/colcon-build.sh [WORKSPACE]"
@@ -70,7 +71,7 @@ else
     vpy -m pip install --disable-pip-version-check --no-input --progress-bar off \
             --prefer-binary -r "$REQS" \
         || die "pip install -r $REQS failed (see pip's output above)"
-    vpy -m pip check || die "'pip check' found inconsistent dependencies in $VENV"
+    "$SCRIPT_DIR/pip-check.sh" "$VENV" || die "inconsistent dependencies in $VENV (see above)"
     vpy -m pip freeze --all > "$VENV/.edge-servo-freeze.txt"
     echo "$want" > "$STAMP"
     log "installed in $((SECONDS - t0)) s"
@@ -111,6 +112,20 @@ else
     ln -s "$REPO" "$link"
 fi
 
+# launch_ros imports composition_interfaces (messages), which is not on the registry: built here
+# from the vendored upstream source (vendor/README.md), beside edge_servo.
+ci_tar="$REPO/vendor/composition_interfaces-jazzy.tar.gz"
+[ -f "$ci_tar" ] || die "$ci_tar is missing: \`ros2 launch\` needs composition_interfaces (see vendor/README.md)"
+ci_dir="$WS/src/rcl_interfaces"
+ci_have="$(cat "$ci_dir/.edge-servo-source" 2>/dev/null || true)"
+ci_want="$(sha256sum "$ci_tar" | cut -d' ' -f1)"
+if [ "$ci_have" != "$ci_want" ] || [ ! -f "$ci_dir/composition_interfaces/package.xml" ]; then
+    rm -rf -- "$ci_dir"
+    tar -xzf "$ci_tar" -C "$WS/src"
+    [ -f "$ci_dir/composition_interfaces/package.xml" ] || die "$ci_tar has no rcl_interfaces/composition_interfaces"
+    echo "$ci_want" > "$ci_dir/.edge-servo-source"
+fi
+
 # --- 4. colcon build ----------------------------------------------------------------------------
 # shellcheck source=ros-env.sh
 source "$SCRIPT_DIR/ros-env.sh"        # PATH, LD_LIBRARY_PATH, AMENT_PREFIX_PATH=<venv>
@@ -135,7 +150,8 @@ install_dir="$WS/install"
 for f in "$install_dir/setup.bash" \
          "$install_dir/edge_servo/lib/edge_servo/edge_extractor" \
          "$install_dir/edge_servo/share/edge_servo/params/cell.yaml" \
-         "$install_dir/edge_servo/share/edge_servo/msg/EdgeObservation.json"; do
+         "$install_dir/edge_servo/share/edge_servo/msg/EdgeObservation.json" \
+         "$install_dir/composition_interfaces/share/composition_interfaces/package.xml"; do
     [ -e "$f" ] || die "colcon build finished but $f is missing"
 done
 log "built in $((SECONDS - t0)) s ($((SECONDS - t_start)) s in all)"

@@ -155,11 +155,86 @@ else
     vpy -m pip install --disable-pip-version-check --no-input --progress-bar off \
             --prefer-binary -r "$REQS" \
         || die "pip install failed (see pip's output above); the venv is left as is, rerun after fixing (or --recreate)"
-    vpy -m pip check || die "'pip check' found inconsistent dependencies in $VENV"
+    "$SCRIPT_DIR/pip-check.sh" "$VENV" || die "inconsistent dependencies in $VENV (see above)"
     vpy -m pip freeze --all > "$VENV/.edge-servo-freeze.txt"
     echo "$want" > "$STAMP"
     log "installed in $((SECONDS - t0)) s; versions recorded in $VENV/.edge-servo-freeze.txt"
     do_check=1   # always smoke-test a fresh install
+fi
+
+# --- the ros2 command line ----------------------------------------------------
+# ros2cli, rosidl_runtime_py, launch and launch_ros: pure Python, not on the registry. From the
+# repository's vendor/ (unmodified upstream jazzy snapshots, checked against SHA256SUMS), or with
+# EDGE_SERVO_ROS2CLI=upstream from GitHub at the same commits. --no-deps: their dependencies are
+# the ros-* wheels above, which pip knows under other names.
+VENDOR="$REPO/vendor"
+CLI_STAMP="$VENV/.edge-servo-ros2cli.stamp"
+cli_source="${EDGE_SERVO_ROS2CLI:-vendor}"
+[ "$cli_source" = vendor ] && [ ! -f "$VENDOR/SHA256SUMS" ] && cli_source=upstream
+case "$cli_source" in
+    vendor|upstream) ;;
+    *) die "EDGE_SERVO_ROS2CLI must be vendor or upstream, not '$cli_source'" ;;
+esac
+CLI_PACKAGES=(
+    "rosidl_runtime_py df2361f64ecb85f65f4bf22e804424e0f1ac4197 rosidl_runtime_py ."
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2cli"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2topic"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2node"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2param"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2service"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2pkg"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2run"
+    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2interface"
+    "launch 09403fcebedb68dd259e9ab6b35bd8712b6596ec launch launch"
+    "launch 09403fcebedb68dd259e9ab6b35bd8712b6596ec launch launch_xml"
+    "launch 09403fcebedb68dd259e9ab6b35bd8712b6596ec launch launch_yaml"
+    "launch_ros 62c56e53e86812023697fe330c83d327f54e7b18 launch_ros launch_ros"
+    "launch_ros 62c56e53e86812023697fe330c83d327f54e7b18 launch_ros ros2launch"
+)
+if [ "$cli_source" = vendor ]; then
+    cli_want="$( { echo "$want"; cat "$VENDOR/SHA256SUMS"; } | sha256sum | cut -d' ' -f1)"
+else
+    cli_want="$( { echo "$want upstream"; printf '%s\n' "${CLI_PACKAGES[@]}"; } | sha256sum | cut -d' ' -f1)"
+fi
+if [ "$do_force" = 0 ] && [ "$cli_want" = "$(cat "$CLI_STAMP" 2>/dev/null || true)" ] && [ -x "$VENV/bin/ros2" ]; then
+    log "ros2 command line up to date ($(cat "$VENV/.edge-servo-ros2cli-source" 2>/dev/null))"
+else
+    rm -f "$CLI_STAMP"
+    t0=$SECONDS
+    targets=()
+    if [ "$cli_source" = vendor ]; then
+        (cd "$VENDOR" && sha256sum --quiet -c SHA256SUMS) \
+            || die "the tarballs in $VENDOR do not match $VENDOR/SHA256SUMS"
+        src="$(mktemp -d "${TMPDIR:-/tmp}/edge-servo-ros2cli.XXXXXX")"
+        for t in ros2cli rosidl_runtime_py launch launch_ros; do
+            tar -xzf "$VENDOR/$t-jazzy.tar.gz" -C "$src"
+        done
+        for p in "${CLI_PACKAGES[@]}"; do
+            read -r repo _ dir sub <<< "$p"
+            targets+=("$src/$dir/$sub")
+        done
+        from="the repository's vendor/ (upstream jazzy snapshots, see vendor/README.md)"
+    else
+        for p in "${CLI_PACKAGES[@]}"; do
+            read -r repo commit _ sub <<< "$p"
+            if [ "$sub" = . ]; then
+                targets+=("git+https://github.com/ros2/$repo@$commit")
+            else
+                targets+=("git+https://github.com/ros2/$repo@$commit#subdirectory=$sub")
+            fi
+        done
+        from="github.com/ros2 at the commits of vendor/README.md"
+    fi
+    log "installing the ros2 command line (ros2cli, rosidl_runtime_py, launch, launch_ros) from $from"
+    vpy -m pip install --disable-pip-version-check --no-input --progress-bar off --no-deps --no-build-isolation \
+            "${targets[@]}" \
+        || die "pip install of the ros2 command line failed (see pip's output above)"
+    [ -z "${src:-}" ] || rm -rf -- "$src"
+    [ -x "$VENV/bin/ros2" ] || die "the ros2 command line is installed but $VENV/bin/ros2 is missing"
+    echo "$from" > "$VENV/.edge-servo-ros2cli-source"
+    echo "$cli_want" > "$CLI_STAMP"
+    log "ros2 command line installed in $((SECONDS - t0)) s"
+    do_check=1
 fi
 
 if [ "$do_check" = 1 ]; then
