@@ -337,6 +337,20 @@ fn ros_level(level: LogLevel) -> RosLogLevel {
     }
 }
 
+/// `paths` without each file that is given again later (a launch file that passes the
+/// package's files, which the node reads by itself anyway). Loading a file again overrides every
+/// value its earlier load set, so dropping the earlier load changes no parameter.
+fn without_earlier_copies(paths: Vec<PathBuf>) -> Vec<PathBuf> {
+    let key = |p: &PathBuf| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+    let keys: Vec<PathBuf> = paths.iter().map(key).collect();
+    paths
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| !keys[i + 1..].contains(&keys[*i]))
+        .map(|(_, p)| p)
+        .collect()
+}
+
 impl<C: NodeConfig> RosNode<C> {
     /// Starts a node from the process's command line: arguments, parameters, DDS, parameter
     /// services, `/clock`, `/diagnostics`, signal handling. `default_name` is the node name
@@ -358,6 +372,7 @@ impl<C: NodeConfig> RosNode<C> {
         // Parameters: the package's files, the user's files, then -p.
         let mut paths = crate::config::node_param_files(&share, default_name, &[]);
         paths.extend(args.params_files.iter().cloned());
+        let paths = without_earlier_copies(paths);
         let files = paths
             .iter()
             .map(ParamFile::load)
@@ -753,6 +768,28 @@ impl<C: NodeConfig> RosNode<C> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_given_again_is_read_only_where_it_comes_last() {
+        let dir = tempfile::tempdir().unwrap();
+        let [a, b, user] = ["a.yaml", "b.yaml", "user.yaml"].map(|f| {
+            let p = dir.path().join(f);
+            std::fs::write(&p, "{}").unwrap();
+            p
+        });
+        // As launch passes them: the package's files again, then the user's.
+        let given = vec![a.clone(), b.clone(), a.clone(), b.clone(), user.clone()];
+        assert_eq!(without_earlier_copies(given), [a.clone(), b, user.clone()]);
+        // The same file by another path is the same file.
+        let other = dir.path().join(".").join("a.yaml");
+        assert_eq!(
+            without_earlier_copies(vec![a.clone(), user.clone(), other.clone()]),
+            [user, other]
+        );
+        // Files that do not exist are compared as given (their load reports them).
+        let gone = dir.path().join("gone.yaml");
+        assert_eq!(without_earlier_copies(vec![gone.clone(), a.clone()]), [gone, a]);
+    }
 
     #[test]
     fn domains_whose_ports_are_ephemeral_are_named() {
