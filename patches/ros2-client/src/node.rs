@@ -711,9 +711,12 @@ impl Node {
       None // No parameter services
     };
 
+    // /clock is rosgraph_msgs/msg/Clock in ROS 2 (edge_servo patch: it was announced as
+    // builtin_interfaces/msg/Time, so that `ros2 topic list -t` showed two types for /clock).
+    // A Clock is one Time field, so its CDR is a Time's: the reader still decodes a Time.
     let clock_topic = self.create_topic(
       &Name::new("/", "clock").unwrap(),
-      MessageTypeName::new("builtin_interfaces", "Time"),
+      MessageTypeName::new("rosgraph_msgs", "Clock"),
       &DEFAULT_SUBSCRIPTION_QOS,
     )?;
 
