@@ -301,8 +301,12 @@ impl<C: Context> Writable<C> for DataFrag {
     writer.write_value(&self.fragments_in_submessage)?;
     writer.write_value(&self.fragment_size)?;
     writer.write_value(&self.data_size)?;
-    if self.inline_qos.is_some() && !self.inline_qos.as_ref().unwrap().parameters.is_empty() {
-      writer.write_value(&self.inline_qos)?;
+    // The ParameterList itself, not the Option: speedy writes an Option with a one-byte
+    // presence tag first, which shifted the inline QoS and the payload by one byte (edge_servo
+    // patch; receivers then refused every DATA_FRAG with inline QoS, e.g. a fragmented service
+    // reply with its related sample identity).
+    if let Some(inline_qos) = self.inline_qos.as_ref().filter(|q| !q.parameters.is_empty()) {
+      writer.write_value(inline_qos)?;
     }
     writer.write_bytes(&self.serialized_payload)?;
     Ok(())
@@ -332,6 +336,33 @@ mod tests {
     df.write_to_stream_with_ctx(Endianness::LittleEndian, &mut buf)
       .expect("serialize DataFrag body");
     Bytes::from(buf)
+  }
+
+  #[test]
+  fn inline_qos_round_trips() {
+    // A fragment of a service reply: its related sample identity in the inline QoS.
+    let mut inline_qos = ParameterList::new();
+    inline_qos.push(crate::messages::submessages::elements::parameter::Parameter {
+      parameter_id: crate::structure::parameter_id::ParameterId::PID_RELATED_SAMPLE_IDENTITY,
+      value: (1u8..=24).collect(),
+    });
+    let df = DataFrag {
+      writer_sn: SequenceNumber::new(7),
+      fragment_starting_num: FragmentNumber::new(1),
+      fragments_in_submessage: 2,
+      fragment_size: 256,
+      data_size: 1352,
+      inline_qos: Some(inline_qos),
+      serialized_payload: Bytes::from((0..512).map(|i| i as u8).collect::<Vec<u8>>()),
+      ..Default::default()
+    };
+    let bytes = serialize_body(&df);
+    assert_eq!(bytes.len(), df.len_serialized());
+    // The parameter list starts right after the 28 octets of fixed fields (and octetsToInlineQos).
+    assert_eq!(&bytes[32..36], &[0x83, 0x00, 24, 0x00]);
+    let flags = BitFlags::<DATAFRAG_Flags>::from_endianness(Endianness::LittleEndian)
+      | DATAFRAG_Flags::InlineQos;
+    assert_eq!(DataFrag::deserialize(&bytes, flags).unwrap(), df);
   }
 
   #[test]
