@@ -13,6 +13,7 @@
 joint_feedforward:
   ros__parameters:
     n_d: 45
+    command_deadline: 0.002   # [s] half the 4 ms cycle, as the default 6 ms is of 12 ms
     gains:
       joint_a1:
       - -0.05962074244347762

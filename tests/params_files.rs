@@ -2,11 +2,13 @@
 //! passes that node's validation; every layout in `params/layouts/` loads. A new file must be
 //! added here.
 
+use std::path::{Path, PathBuf};
+
 use edge_servo::camera::CameraModel;
 use edge_servo::cell::{source_share_dir, CellConfig};
 use edge_servo::config::{
-    self, EdgeExtractorConfig, ImpedanceTrajectoryConfig, JointFeedforwardConfig, SimCameraConfig,
-    SimJointStateConfig,
+    self, EdgeExtractorConfig, ImpedanceTrajectoryConfig, JointFeedforwardConfig, NodeConfig,
+    SimCameraConfig, SimJointStateConfig,
 };
 use edge_servo::edge::EdgeExtractor;
 use edge_servo::feedforward::JointFeedforward;
@@ -58,8 +60,20 @@ fn every_file_in_params_loads_for_its_node() {
                 assert_eq!(c.gains.n_d, 15);
             }
             "rsi_4ms" => {
-                // Added after the package's files, for every node.
+                // Added after the package's files, for every node: each starts with it (the
+                // check each node makes at start-up; `ros2 launch ... params_file:=` passes it
+                // to all five).
                 let files = [share.join("params/rsi_4ms.yaml")];
+                fn starts<C: NodeConfig>(share: &Path, node: &str, files: &[PathBuf]) {
+                    let c: C = config::load(share, node, files, &[]).unwrap();
+                    c.validate(share)
+                        .unwrap_or_else(|e| panic!("{node} with rsi_4ms.yaml: {e}"));
+                }
+                starts::<SimJointStateConfig>(&share, "sim_joint_state", &files);
+                starts::<SimCameraConfig>(&share, "sim_camera", &files);
+                starts::<EdgeExtractorConfig>(&share, "edge_extractor", &files);
+                starts::<ImpedanceTrajectoryConfig>(&share, "impedance_trajectory", &files);
+                starts::<JointFeedforwardConfig>(&share, "joint_feedforward", &files);
                 let r: SimJointStateConfig =
                     config::load(&share, "sim_joint_state", &files, &[]).unwrap();
                 assert_eq!(r.robot.cycle_time, 0.004);
