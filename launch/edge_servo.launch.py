@@ -14,6 +14,9 @@ Arguments:
   params_file   one more parameter file for every node, after the package's (default none)
   use_sim_time  follow /clock (default false)
   log_level     debug, info, warn, error or fatal (default info)
+
+A value outside these gets launch's own error, naming the valid ones; a params_file that is not a
+file stops the launch before any node starts.
 """
 
 import os
@@ -31,13 +34,13 @@ SIM_NODES = ['sim_joint_state', 'sim_camera']
 SERVO_NODES = ['edge_extractor', 'impedance_trajectory', 'joint_feedforward']
 
 
+# launch checks each value against these and names the valid ones when it is not.
+BOOLEANS = ['true', 'false', 'True', 'False', '1', '0']
+LOG_LEVELS = ['debug', 'info', 'warn', 'error', 'fatal', 'DEBUG', 'INFO', 'WARN', 'ERROR', 'FATAL']
+
+
 def _true(text):
-    value = text.strip().lower()
-    if value in ('true', '1', 'yes', 'on'):
-        return True
-    if value in ('false', '0', 'no', 'off'):
-        return False
-    raise ValueError(f"expected true or false, got '{text}'")
+    return text.strip().lower() in ('true', '1')
 
 
 def node_parameter_files(share, node):
@@ -80,13 +83,13 @@ def _nodes(context):
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument('sim', default_value='true',
+        DeclareLaunchArgument('sim', default_value='true', choices=BOOLEANS,
                               description='start the simulated robot and camera'),
         DeclareLaunchArgument('params_file', default_value='',
                               description='one more parameter file for every node'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
+        DeclareLaunchArgument('use_sim_time', default_value='false', choices=BOOLEANS,
                               description='follow /clock'),
-        DeclareLaunchArgument('log_level', default_value='info',
-                              description='debug, info, warn, error or fatal'),
+        DeclareLaunchArgument('log_level', default_value='info', choices=LOG_LEVELS,
+                              description='the nodes\' log level'),
         OpaqueFunction(function=_nodes),
     ])

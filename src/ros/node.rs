@@ -522,6 +522,14 @@ impl<C: NodeConfig> RosNode<C> {
         if let Some(why) = domain_id().ok().and_then(ephemeral_port_overlap) {
             this.warn(&why);
         }
+        this.debug(&format!(
+            "parameters: {}",
+            parameters::flatten(&tree)
+                .iter()
+                .map(|(name, value)| format!("{name} = {value:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
         Ok(this)
     }
 
@@ -667,6 +675,11 @@ impl<C: NodeConfig> RosNode<C> {
         }
     }
 
+    /// Logs `msg` at level debug (see [`Self::log`]).
+    pub fn debug(&self, msg: &str) {
+        self.log(LogLevel::Debug, msg);
+    }
+
     /// Logs `msg` at level info (see [`Self::log`]).
     pub fn info(&self, msg: &str) {
         self.log(LogLevel::Info, msg);
@@ -788,7 +801,10 @@ mod tests {
         );
         // Files that do not exist are compared as given (their load reports them).
         let gone = dir.path().join("gone.yaml");
-        assert_eq!(without_earlier_copies(vec![gone.clone(), a.clone()]), [gone, a]);
+        assert_eq!(
+            without_earlier_copies(vec![gone.clone(), a.clone()]),
+            [gone, a]
+        );
     }
 
     #[test]
