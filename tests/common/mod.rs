@@ -7,13 +7,38 @@ pub mod launch;
 pub mod process;
 pub mod python;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::{Image, JointState};
 use serde_json::Value;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The colcon install space of `scripts/colcon-build.sh`: `$EDGE_SERVO_COLCON_INSTALL`, else
+/// `<repo>/target/colcon_ws/install`; `None` when the tests that need it are skipped on purpose
+/// (`EDGE_SERVO_SKIP_COLCON=1`, each skip counted by [`skip`]). Without one it fails and says
+/// how to make it.
+pub fn colcon_install() -> Option<PathBuf> {
+    if std::env::var_os("EDGE_SERVO_SKIP_COLCON").is_some_and(|v| v == "1") {
+        // libtest names the thread of a test after it.
+        let test = std::thread::current().name().unwrap_or("colcon").to_owned();
+        skip(&test, "EDGE_SERVO_SKIP_COLCON=1");
+        return None;
+    }
+    let dir = std::env::var_os("EDGE_SERVO_COLCON_INSTALL")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(ROOT).join("target/colcon_ws/install"));
+    let marker = dir.join("edge_servo/lib/edge_servo/edge_extractor");
+    assert!(
+        dir.join("setup.bash").is_file() && marker.is_file(),
+        "no colcon install of edge_servo at {}: run scripts/colcon-build.sh [WORKSPACE] \
+         (scripts/test.sh does), or point EDGE_SERVO_COLCON_INSTALL at WORKSPACE/install; \
+         EDGE_SERVO_SKIP_COLCON=1 skips these tests",
+        dir.display()
+    );
+    Some(dir)
+}
 
 /// Records that `test` did not run because this machine lacks what it needs (`why`: a tool, a
 /// permission, an install skipped on purpose). It writes `SKIPPED <test>: <why>` to the

@@ -25,17 +25,32 @@ impl Running {
         self.0.as_ref().expect("running").id()
     }
 
-    /// Sends `signal`.
+    /// Sends `signal`: to its process group when it leads one (a job started as a terminal
+    /// starts it, e.g. `ros2 run`, which leaves Ctrl-C to reach its node through the group).
     pub fn signal(&self, signal: libc::c_int) {
         if let Some(child) = &self.0 {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+            let pid = child.id() as libc::pid_t;
+            // SAFETY: getpgid(2) and kill(2) on our own child (or the group it leads).
+            unsafe {
+                let target = if libc::getpgid(pid) == pid { -pid } else { pid };
+                libc::kill(target, signal);
+            }
         }
     }
 
-    /// Sends `signal`, waits 5 s for the exit (then SIGKILL); what it printed, if captured.
+    /// Whether it has exited (without waiting).
+    pub fn exited(&mut self) -> bool {
+        self.0
+            .as_mut()
+            .is_none_or(|c| matches!(c.try_wait(), Ok(Some(_))))
+    }
+
+    /// Sends `signal` unless it has exited, waits 5 s for the exit (then SIGKILL); what it
+    /// printed, if captured.
     pub fn stop_with(&mut self, signal: libc::c_int) -> Output {
-        self.signal(signal);
+        if !self.exited() {
+            self.signal(signal);
+        }
         let child = self.0.take().expect("running");
         let pid = child.id();
         let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
@@ -90,6 +105,49 @@ impl Logged {
             running,
             lines,
         }
+    }
+
+    /// Spawns `c` as `name` with its stdout and stderr both collected, line by line in the
+    /// order they come (as a terminal shows them).
+    pub fn spawn_both(name: &str, c: &mut Command) -> Self {
+        use std::io::{BufRead, BufReader, Read};
+        let mut running = Running::spawn(c.stdout(Stdio::piped()).stderr(Stdio::piped()));
+        let child = running.0.as_mut().unwrap();
+        let pipes: [Box<dyn Read + Send>; 2] = [
+            Box::new(child.stdout.take().unwrap()),
+            Box::new(child.stderr.take().unwrap()),
+        ];
+        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        for pipe in pipes {
+            let sink = lines.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+                    sink.lock().unwrap().push(line);
+                }
+            });
+        }
+        Logged {
+            name: name.into(),
+            running,
+            lines,
+        }
+    }
+
+    /// Its process id (a process group's, when it leads one).
+    pub fn pid(&self) -> u32 {
+        self.running.pid()
+    }
+
+    /// Waits up to `timeout` for the exit; its code (None: still running or killed by a signal).
+    pub fn wait(&mut self, timeout: Duration) -> Option<i32> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(Ok(Some(status))) = self.running.0.as_mut().map(|c| c.try_wait()) {
+                return status.code();
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
     }
 
     /// What it printed on stderr so far.

@@ -56,6 +56,24 @@ pub fn sourced(install: &std::path::Path, domain: u16, program: &str) -> Command
     cmd
 }
 
+/// The real `ros2` command line (the venv's, from the vendored ros2cli and launch) in a shell
+/// that has sourced `scripts/ros-env.sh` and then `<install>/setup.bash`, from `/`, on `domain`
+/// and the loopback interface: what a user's terminal runs after
+/// `source scripts/ros-env.sh && source install/setup.bash`.
+pub fn ros2(install: &std::path::Path, domain: u16) -> Command {
+    let mut cmd = Command::new("bash");
+    cmd.arg("-c")
+        .arg(r#"source "$0/scripts/ros-env.sh" && source "$1/setup.bash" && shift && exec ros2 "$@""#)
+        .arg(ROOT)
+        .arg(install)
+        .current_dir("/")
+        .env_remove("EDGE_SERVO_SHARE")
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .stdin(std::process::Stdio::null());
+    cmd
+}
+
 /// Runs `tests/python/<script>` with `args` in the venv's Python with the colcon install
 /// sourced ([`sourced`]); the JSON of its last line of output.
 pub fn sourced_python(

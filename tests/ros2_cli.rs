@@ -1,0 +1,605 @@
+//! The package through the real ROS 2 Jazzy command line, as a user's terminal runs it: `ros2
+//! launch`, `run`, `node`, `topic`, `param`, `service`, `interface` and `pkg` (ros2cli and
+//! launch from `vendor/`, installed into the venv by `scripts/setup-python.sh`), against the
+//! colcon install of `scripts/colcon-build.sh` (`$EDGE_SERVO_COLCON_INSTALL`, as tests/colcon.rs).
+//! The conventions are those of ros2cli's own tests (ros2topic/test, ros2param/test): each verb's
+//! printed output is what is checked.
+//!
+//! ROS_DOMAIN_IDs `common::domains::ROS2_CLI`, one test at a time; each test stops the ros2
+//! daemon of its domain at the end.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+mod common;
+
+use common::domains::ROS2_CLI;
+use common::process::{Logged, Running};
+use serde_yaml_ng::Value;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// The `ros2` command line on one domain with the install sourced; stops its daemon when dropped.
+struct Ros2 {
+    install: PathBuf,
+    domain: u16,
+}
+
+impl Ros2 {
+    fn new(domain: u16) -> Option<Self> {
+        let install = common::colcon_install()?;
+        Some(Ros2 { install, domain })
+    }
+
+    fn command(&self, args: &[&str]) -> Command {
+        let mut c = common::python::ros2(&self.install, self.domain);
+        c.args(args);
+        c
+    }
+
+    /// Runs `ros2 args...` to its end (60 s at most).
+    fn output(&self, args: &[&str]) -> Output {
+        let mut running = Running::captured(&mut self.command(args));
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < deadline && !running.exited() {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        running.stop_with(libc::SIGINT)
+    }
+
+    /// `ros2 args...` must succeed; its stdout.
+    fn ok(&self, args: &[&str]) -> String {
+        let out = self.output(args);
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "ros2 {}: {:?}\n{stdout}\n{}",
+            args.join(" "),
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        stdout
+    }
+
+    /// `ros2 args...` until `done` holds for its stdout (the graph needs a moment to settle), 30 s
+    /// at most; that stdout.
+    fn until(&self, args: &[&str], done: impl Fn(&str) -> bool) -> String {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let out = self.output(args);
+            let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+            if out.status.success() && done(&stdout) {
+                return stdout;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "ros2 {}: not as expected after 30 s:\n{stdout}\n{}",
+                args.join(" "),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+
+    /// `ros2 args...` for `seconds`, then Ctrl-C; what it printed.
+    fn for_a_while(&self, args: &[&str], seconds: u64) -> String {
+        let mut running = Running::captured(&mut self.command(args));
+        std::thread::sleep(Duration::from_secs(seconds));
+        let out = running.stop_with(libc::SIGINT);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    /// `ros2 args...` in a process group of its own (as a terminal's foreground job), stdout
+    /// and stderr collected.
+    fn spawn(&self, name: &str, args: &[&str]) -> Logged {
+        use std::os::unix::process::CommandExt;
+        let mut c = self.command(args);
+        c.process_group(0);
+        Logged::spawn_both(name, &mut c)
+    }
+}
+
+impl Drop for Ros2 {
+    fn drop(&mut self) {
+        let _ = self.command(&["daemon", "stop"]).output();
+    }
+}
+
+/// Ctrl-C in the terminal: SIGINT to the whole foreground process group.
+fn ctrl_c(job: &Logged) {
+    // SAFETY: kill(2) on the process group our child leads.
+    unsafe { libc::kill(-(job.pid() as libc::pid_t), libc::SIGINT) };
+}
+
+/// The YAML documents `ros2 topic echo` printed.
+fn documents(text: &str) -> Vec<Value> {
+    text.split("\n---")
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| serde_yaml_ng::from_str(d).unwrap_or_else(|e| panic!("{e}: {d}")))
+        .collect()
+}
+
+/// The `name: type` items under `section` (e.g. "Publishers") of `ros2 node info`.
+fn node_info_section(info: &str, section: &str) -> Vec<String> {
+    let head = format!("  {section}:");
+    info.lines()
+        .skip_while(|l| *l != head)
+        .skip(1)
+        .take_while(|l| l.starts_with("    "))
+        .map(|l| l.trim().to_owned())
+        .collect()
+}
+
+/// What each node subscribes and publishes (the README's table), beside what every node has.
+const GRAPH: [(&str, &[&str], &[&str]); 5] = [
+    (
+        "sim_joint_state",
+        &["/forward_position_controller/commands: std_msgs/msg/Float64MultiArray"],
+        &["/joint_states: sensor_msgs/msg/JointState"],
+    ),
+    (
+        "sim_camera",
+        &["/joint_states: sensor_msgs/msg/JointState"],
+        &[
+            "/camera/camera_info: sensor_msgs/msg/CameraInfo",
+            "/camera/image_raw: sensor_msgs/msg/Image",
+        ],
+    ),
+    (
+        "edge_extractor",
+        &[
+            "/camera/camera_info: sensor_msgs/msg/CameraInfo",
+            "/camera/image_raw: sensor_msgs/msg/Image",
+            "/joint_states: sensor_msgs/msg/JointState",
+        ],
+        &["/edge_servo/edge: edge_servo/msg/EdgeObservation"],
+    ),
+    (
+        "impedance_trajectory",
+        &[
+            "/edge_servo/edge: edge_servo/msg/EdgeObservation",
+            "/joint_states: sensor_msgs/msg/JointState",
+        ],
+        &[
+            "/edge_servo/desired_path: nav_msgs/msg/Path",
+            "/edge_servo/desired_trajectory: trajectory_msgs/msg/JointTrajectory",
+            "/edge_servo/sensed_path: nav_msgs/msg/Path",
+        ],
+    ),
+    (
+        "joint_feedforward",
+        &[
+            "/edge_servo/desired_trajectory: trajectory_msgs/msg/JointTrajectory",
+            "/joint_states: sensor_msgs/msg/JointState",
+        ],
+        &[
+            "/forward_position_controller/commands: std_msgs/msg/Float64MultiArray",
+            "/joint_trajectory_controller/joint_trajectory: trajectory_msgs/msg/JointTrajectory",
+        ],
+    ),
+];
+
+const PARAMETER_SERVICES: [(&str, &str); 6] = [
+    ("describe_parameters", "DescribeParameters"),
+    ("get_parameter_types", "GetParameterTypes"),
+    ("get_parameters", "GetParameters"),
+    ("list_parameters", "ListParameters"),
+    ("set_parameters", "SetParameters"),
+    ("set_parameters_atomically", "SetParametersAtomically"),
+];
+
+/// The rate `ros2 topic hz` printed last [Hz].
+fn last_rate(hz: &str) -> f64 {
+    hz.lines()
+        .rev()
+        .find_map(|l| l.trim().strip_prefix("average rate: "))
+        .unwrap_or_else(|| panic!("no rate in:\n{hz}"))
+        .parse()
+        .unwrap()
+}
+
+/// `ros2 launch edge_servo edge_servo.launch.py` as a user runs it: the five nodes come up,
+/// `node`, `topic`, `service` and `param` see them as the README documents, and Ctrl-C stops
+/// every node cleanly.
+#[test]
+fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(ros2) = Ros2::new(ROS2_CLI[0]) else {
+        return;
+    };
+    let mut launch = ros2.spawn(
+        "ros2 launch",
+        &["launch", "edge_servo", "edge_servo.launch.py"],
+    );
+    for (node, _, _) in GRAPH {
+        launch.wait_for(&format!("[{node}]: started ("));
+    }
+    // Each node reads the package's files once, though launch passes them too.
+    let started = launch.wait_for("[edge_extractor]: started (");
+    assert_eq!(started.matches("cell.yaml").count(), 1, "{started}");
+
+    // ros2 node list / info
+    ros2.until(&["node", "list"], |out| {
+        GRAPH
+            .iter()
+            .all(|(n, _, _)| out.lines().any(|l| l == format!("/{n}")))
+    });
+    for (node, subscribes, publishes) in GRAPH {
+        let info = ros2.until(&["node", "info", &format!("/{node}")], |out| {
+            node_info_section(out, "Publishers").len() >= publishes.len() + 3
+        });
+        let mut want_subs: Vec<String> = subscribes.iter().map(|s| s.to_string()).collect();
+        want_subs.push("/clock: rosgraph_msgs/msg/Clock".into());
+        want_subs.sort();
+        assert_eq!(node_info_section(&info, "Subscribers"), want_subs, "{info}");
+        let mut want_pubs: Vec<String> = publishes.iter().map(|s| s.to_string()).collect();
+        want_pubs.extend([
+            "/diagnostics: diagnostic_msgs/msg/DiagnosticArray".into(),
+            "/parameter_events: rcl_interfaces/msg/ParameterEvent".into(),
+            "/rosout: rcl_interfaces/msg/Log".into(),
+        ]);
+        want_pubs.sort();
+        assert_eq!(node_info_section(&info, "Publishers"), want_pubs, "{info}");
+        let services: Vec<String> = PARAMETER_SERVICES
+            .iter()
+            .map(|(s, t)| format!("/{node}/{s}: rcl_interfaces/srv/{t}"))
+            .collect();
+        assert_eq!(
+            node_info_section(&info, "Service Servers"),
+            services,
+            "{info}"
+        );
+    }
+
+    // ros2 topic list -t / info -v / hz / echo
+    let topics = ros2.ok(&["topic", "list", "-t"]);
+    for want in [
+        "/camera/camera_info [sensor_msgs/msg/CameraInfo]",
+        "/camera/image_raw [sensor_msgs/msg/Image]",
+        "/clock [rosgraph_msgs/msg/Clock]",
+        "/diagnostics [diagnostic_msgs/msg/DiagnosticArray]",
+        "/edge_servo/desired_path [nav_msgs/msg/Path]",
+        "/edge_servo/desired_trajectory [trajectory_msgs/msg/JointTrajectory]",
+        "/edge_servo/edge [edge_servo/msg/EdgeObservation]",
+        "/edge_servo/sensed_path [nav_msgs/msg/Path]",
+        "/forward_position_controller/commands [std_msgs/msg/Float64MultiArray]",
+        "/joint_states [sensor_msgs/msg/JointState]",
+    ] {
+        assert!(
+            topics.lines().any(|l| l == want),
+            "{want} not in:\n{topics}"
+        );
+    }
+    for (topic, reliability) in [
+        ("/joint_states", "RELIABLE"),
+        ("/camera/image_raw", "BEST_EFFORT"),
+        ("/camera/camera_info", "BEST_EFFORT"),
+        ("/edge_servo/edge", "RELIABLE"),
+        ("/edge_servo/desired_trajectory", "RELIABLE"),
+        ("/forward_position_controller/commands", "RELIABLE"),
+        ("/diagnostics", "RELIABLE"),
+    ] {
+        let info = ros2.ok(&["topic", "info", "-v", topic]);
+        let publisher = info
+            .split("\n\n")
+            .find(|endpoint| endpoint.contains("Endpoint type: PUBLISHER"))
+            .unwrap_or_else(|| panic!("no publisher of {topic}:\n{info}"));
+        assert!(
+            publisher.contains(&format!("Reliability: {reliability}"))
+                && publisher.contains("Durability: VOLATILE"),
+            "{topic}:\n{publisher}"
+        );
+    }
+    let cycle = 1.0 / 0.012;
+    for topic in ["/joint_states", "/forward_position_controller/commands"] {
+        let rate = last_rate(&ros2.for_a_while(&["topic", "hz", topic], 6));
+        eprintln!("ros2 topic hz {topic}: {rate:.1} Hz");
+        assert!((rate - cycle).abs() < 0.1 * cycle, "{topic}: {rate} Hz");
+    }
+    let edge = documents(&ros2.ok(&[
+        "topic",
+        "echo",
+        "--once",
+        "--full-length",
+        "--timeout",
+        "20",
+        "/edge_servo/edge",
+    ]));
+    let edge = &edge[0];
+    assert_eq!(
+        edge["header"]["frame_id"], "camera_optical_frame",
+        "{edge:?}"
+    );
+    assert_eq!(edge["valid"], true, "{edge:?}");
+    let points = edge["points"].as_sequence().unwrap();
+    assert!(points.len() > 100, "{edge:?}");
+    assert_eq!(edge["pixel_u"].as_sequence().unwrap().len(), points.len());
+    // Images reach rclpy with the README's Fast DDS profile (scripts/ros-env.sh sets it).
+    let image = documents(&ros2.ok(&[
+        "topic",
+        "echo",
+        "--once",
+        "--no-arr",
+        "--timeout",
+        "20",
+        "/camera/image_raw",
+    ]));
+    assert_eq!(
+        (
+            &image[0]["width"],
+            &image[0]["height"],
+            &image[0]["encoding"]
+        ),
+        (&Value::from(640), &Value::from(480), &Value::from("mono8")),
+        "{image:?}"
+    );
+    let trajectory = documents(&ros2.ok(&[
+        "topic",
+        "echo",
+        "--once",
+        "--timeout",
+        "20",
+        "/edge_servo/desired_trajectory",
+    ]));
+    assert_eq!(trajectory[0]["points"].as_sequence().unwrap().len(), 16);
+
+    // ros2 service list -t / type / call
+    let services = ros2.ok(&["service", "list", "-t"]);
+    for (node, _, _) in GRAPH {
+        for (s, t) in PARAMETER_SERVICES {
+            let want = format!("/{node}/{s} [rcl_interfaces/srv/{t}]");
+            assert!(
+                services.lines().any(|l| l == want),
+                "{want} not in:\n{services}"
+            );
+        }
+    }
+    assert_eq!(
+        ros2.ok(&["service", "type", "/edge_extractor/get_parameters"])
+            .trim(),
+        "rcl_interfaces/srv/GetParameters"
+    );
+    let call = ros2.ok(&[
+        "service",
+        "call",
+        "/edge_extractor/get_parameters",
+        "rcl_interfaces/srv/GetParameters",
+        "{names: [plane_z, base_frame]}",
+    ]);
+    assert!(
+        call.contains("double_value=0.0") && call.contains("string_value='base_link'"),
+        "{call}"
+    );
+
+    // ros2 param list / get / set / dump / load
+    let list = ros2.ok(&["param", "list", "/edge_extractor"]);
+    for name in ["edge.min_contrast", "plane_z", "use_sim_time"] {
+        assert!(
+            list.lines().any(|l| l.trim() == name),
+            "{name} not in:\n{list}"
+        );
+    }
+    assert_eq!(
+        ros2.ok(&["param", "get", "/edge_extractor", "plane_z"])
+            .trim(),
+        "Double value is: 0.0"
+    );
+    let set = ros2.output(&[
+        "param",
+        "set",
+        "/impedance_trajectory",
+        "D",
+        "[0.2, 0.0, 0.0]",
+    ]);
+    assert_eq!(
+        String::from_utf8_lossy(&set.stdout).trim(),
+        "Set parameter successful"
+    );
+    assert_eq!(
+        ros2.ok(&["param", "get", "/impedance_trajectory", "D"])
+            .trim(),
+        "Double values are: [0.2, 0.0, 0.0]"
+    );
+    for (name, value, reason) in [
+        ("D", "[-1.0, 0.0, 0.0]", "D[0]"),
+        ("method", "fast", "fast"),
+        ("n_i", "40", "start-up"),
+    ] {
+        let refused = ros2.output(&["param", "set", "/impedance_trajectory", name, value]);
+        let stderr = String::from_utf8_lossy(&refused.stderr);
+        assert!(
+            stderr.contains("Setting parameter failed") && stderr.contains(reason),
+            "{name} := {value}: {stderr}"
+        );
+    }
+    assert_eq!(
+        ros2.ok(&["param", "get", "/impedance_trajectory", "D"])
+            .trim(),
+        "Double values are: [0.2, 0.0, 0.0]",
+        "a refused value changed the parameter"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    for (node, _, _) in GRAPH {
+        let dump = ros2.ok(&["param", "dump", &format!("/{node}")]);
+        let yaml: Value = serde_yaml_ng::from_str(&dump).unwrap();
+        let params = &yaml[&format!("/{node}")]["ros__parameters"];
+        assert!(params["use_sim_time"] == false, "{node}: {dump}");
+        let file = tmp.path().join(format!("{node}.yaml"));
+        std::fs::write(&file, &dump).unwrap();
+        let load = ros2.ok(&["param", "load", &format!("/{node}"), file.to_str().unwrap()]);
+        let lines: Vec<&str> = load.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert!(
+            !lines.is_empty() && lines.iter().all(|l| l.ends_with(" successful")),
+            "{node}: {load}"
+        );
+        // Taken back unchanged.
+        assert_eq!(
+            ros2.ok(&["param", "dump", &format!("/{node}")]),
+            dump,
+            "{node}"
+        );
+    }
+
+    // Ctrl-C: every node stops cleanly, without escalation.
+    ctrl_c(&launch);
+    let code = launch.wait(Duration::from_secs(20));
+    let log = launch.log();
+    assert_eq!(code, Some(0), "{log}");
+    for (node, _, _) in GRAPH {
+        assert!(
+            log.lines()
+                .any(|l| l.contains(&format!("[{node}-"))
+                    && l.contains("process has finished cleanly")),
+            "{node} did not finish cleanly:\n{log}"
+        );
+    }
+    for bad in ["process has died", "SIGTERM", "SIGKILL", "Traceback"] {
+        assert!(!log.contains(bad), "{bad}:\n{log}");
+    }
+}
+
+/// Every argument of the launch file: `sim:=false` starts the three servo nodes only,
+/// `params_file`, `use_sim_time` and `log_level` reach every node; a wrong value gets launch's
+/// own error and starts nothing.
+#[test]
+fn ros2_launch_takes_every_argument_and_refuses_wrong_values() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(ros2) = Ros2::new(ROS2_CLI[1]) else {
+        return;
+    };
+    let share = ros2.install.join("edge_servo/share/edge_servo");
+    for (args, error) in [
+        (
+            vec!["sim:=maybe"],
+            "Argument \"sim\" provided value \"maybe\" is not valid",
+        ),
+        (
+            vec!["log_level:=loud"],
+            "Argument \"log_level\" provided value \"loud\" is not valid",
+        ),
+        (
+            vec!["params_file:=/nonexistent/cell.yaml"],
+            "params_file '/nonexistent/cell.yaml' is not a file",
+        ),
+    ] {
+        let mut all = vec!["launch", "edge_servo", "edge_servo.launch.py"];
+        all.extend(args.iter());
+        let out = ros2.output(&all);
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(!out.status.success(), "{args:?}: {text}");
+        assert!(text.contains(error), "{args:?}: {text}");
+        assert!(!text.contains("process started"), "{args:?}: {text}");
+    }
+
+    // A robot and camera of the cell's own (here: none), the RSI 4 ms cycle, sim time.
+    let rsi = share.join("params/rsi_4ms.yaml");
+    let params_file = format!("params_file:={}", rsi.display());
+    let launch = ros2.spawn(
+        "ros2 launch",
+        &[
+            "launch",
+            "edge_servo",
+            "edge_servo.launch.py",
+            "sim:=false",
+            &params_file,
+            "use_sim_time:=true",
+            "log_level:=debug",
+        ],
+    );
+    for node in [
+        "edge_extractor",
+        "impedance_trajectory",
+        "joint_feedforward",
+    ] {
+        let started = launch.wait_for(&format!("[{node}]: started ("));
+        assert!(started.contains(&rsi.display().to_string()), "{started}");
+    }
+    let nodes = ros2.until(&["node", "list"], |out| out.lines().count() >= 3);
+    assert_eq!(
+        nodes.lines().collect::<Vec<_>>(),
+        [
+            "/edge_extractor",
+            "/impedance_trajectory",
+            "/joint_feedforward"
+        ]
+    );
+    for node in [
+        "/edge_extractor",
+        "/impedance_trajectory",
+        "/joint_feedforward",
+    ] {
+        assert_eq!(
+            ros2.ok(&["param", "get", node, "use_sim_time"]).trim(),
+            "Boolean value is: True",
+            "{node}"
+        );
+    }
+    assert_eq!(
+        ros2.ok(&["param", "get", "/impedance_trajectory", "cycle_time"])
+            .trim(),
+        "Double value is: 0.004"
+    );
+    assert!(
+        launch.log().contains("[DEBUG]"),
+        "log_level:=debug: no debug line\n{}",
+        launch.log()
+    );
+    let mut launch = launch;
+    ctrl_c(&launch);
+    assert_eq!(
+        launch.wait(Duration::from_secs(20)),
+        Some(0),
+        "{}",
+        launch.log()
+    );
+}
+
+/// The message and the package as `ros2 interface` and `ros2 pkg` show them.
+#[test]
+fn ros2_interface_and_pkg_show_the_package() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(ros2) = Ros2::new(ROS2_CLI[2]) else {
+        return;
+    };
+    let show = ros2.ok(&["interface", "show", "edge_servo/msg/EdgeObservation"]);
+    let msg = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("msg/EdgeObservation.msg"),
+    )
+    .unwrap();
+    // The definition with its comments, each nested type expanded below its field.
+    for line in msg.lines().filter(|l| !l.trim().is_empty()) {
+        assert!(show.lines().any(|l| l == line), "{line:?} not in:\n{show}");
+    }
+    for nested in [
+        "\tbuiltin_interfaces/Time stamp",
+        "\tPoint position",
+        "\tfloat64 x",
+    ] {
+        assert!(show.contains(nested), "{nested:?} not in:\n{show}");
+    }
+    let listed = ros2.ok(&["interface", "package", "edge_servo"]);
+    assert_eq!(listed.trim(), "edge_servo/msg/EdgeObservation");
+    let executables = ros2.ok(&["pkg", "executables", "edge_servo"]);
+    let mut got: Vec<&str> = executables.lines().collect();
+    got.sort();
+    assert_eq!(
+        got,
+        [
+            "edge_servo edge_extractor",
+            "edge_servo edge_servo",
+            "edge_servo impedance_trajectory",
+            "edge_servo joint_feedforward",
+            "edge_servo sim_camera",
+            "edge_servo sim_joint_state"
+        ]
+    );
+    let prefix = ros2.ok(&["pkg", "prefix", "edge_servo"]);
+    assert_eq!(Path::new(prefix.trim()), ros2.install.join("edge_servo"));
+}
