@@ -361,14 +361,29 @@ pub fn node_params<T>(
 where
     T: DeserializeOwned + Serialize + Default,
 {
+    let matched: Vec<(&ParamFile, &str)> = files.iter().map(|f| (f, node_fqn)).collect();
+    node_params_matched(&matched, node_fqn, overrides)
+}
+
+/// As [`node_params`], each file's sections matched against its own node name: a node renamed
+/// with `__node` keeps the package's files as its defaults, matched against the name it was
+/// built with, while the user's files match the name it runs under (`node_fqn`, used in errors).
+pub fn node_params_matched<T>(
+    files: &[(&ParamFile, &str)],
+    node_fqn: &str,
+    overrides: &[(String, Value)],
+) -> Result<T, ParamsError>
+where
+    T: DeserializeOwned + Serialize + Default,
+{
     let node = node_fqn.to_string();
     let known = match serde_yaml_ng::to_value(T::default()) {
         Ok(Value::Mapping(m)) => m,
         _ => Mapping::new(),
     };
     let mut merged = known.clone();
-    for file in files {
-        for mut section in file.sections_for(node_fqn)? {
+    for (file, match_fqn) in files {
+        for mut section in file.sections_for(match_fqn)? {
             if section.strict {
                 if let Some(name) = first_unknown(&section.values, &known, "") {
                     return Err(ParamsError::Unknown {
@@ -400,7 +415,7 @@ where
     serde_yaml_ng::from_value(Value::Mapping(merged)).map_err(|e| ParamsError::Type {
         source_name: files
             .iter()
-            .map(|f| f.path.display().to_string())
+            .map(|(f, _)| f.path.display().to_string())
             .collect::<Vec<_>>()
             .join(", "),
         node,

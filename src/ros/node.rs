@@ -337,17 +337,23 @@ fn ros_level(level: LogLevel) -> RosLogLevel {
     }
 }
 
-/// `paths` without each file that is given again later (a launch file that passes the
-/// package's files, which the node reads by itself anyway). Loading a file again overrides every
-/// value its earlier load set, so dropping the earlier load changes no parameter.
-fn without_earlier_copies(paths: Vec<PathBuf>) -> Vec<PathBuf> {
-    let key = |p: &PathBuf| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
-    let keys: Vec<PathBuf> = paths.iter().map(key).collect();
-    paths
+/// `given` (files, each with the node name its sections are matched against) without each file
+/// that is given again later for the same name (a launch file that passes the package's files,
+/// which the node reads by itself anyway). Loading a file again overrides every value its
+/// earlier load set, so dropping the earlier load changes no parameter.
+fn without_earlier_copies(given: Vec<(PathBuf, String)>) -> Vec<(PathBuf, String)> {
+    let key = |(p, name): &(PathBuf, String)| {
+        (
+            std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()),
+            name.clone(),
+        )
+    };
+    let keys: Vec<(PathBuf, String)> = given.iter().map(key).collect();
+    given
         .into_iter()
         .enumerate()
         .filter(|(i, _)| !keys[i + 1..].contains(&keys[*i]))
-        .map(|(_, p)| p)
+        .map(|(_, g)| g)
         .collect()
 }
 
@@ -369,16 +375,32 @@ impl<C: NodeConfig> RosNode<C> {
         let share = cell::find_share_dir();
         let fqn = args.node_fqn(default_name);
 
-        // Parameters: the package's files, the user's files, then -p.
-        let mut paths = crate::config::node_param_files(&share, default_name, &[]);
-        paths.extend(args.params_files.iter().cloned());
-        let paths = without_earlier_copies(paths);
+        // Parameters: the package's files (the node's defaults, matched against the name the
+        // node was built with even when `__node` renames it), the user's files (matched
+        // against the name it runs under), then -p.
+        let built_as = match fqn.rsplit_once('/') {
+            Some((ns, _)) => format!("{ns}/{default_name}"),
+            None => format!("/{default_name}"),
+        };
+        let mut given: Vec<(PathBuf, String)> =
+            crate::config::node_param_files(&share, default_name, &[])
+                .into_iter()
+                .map(|p| (p, built_as.clone()))
+                .collect();
+        given.extend(args.params_files.iter().map(|p| (p.clone(), fqn.clone())));
+        let given = without_earlier_copies(given);
+        let paths: Vec<PathBuf> = given.iter().map(|(p, _)| p.clone()).collect();
         let files = paths
             .iter()
             .map(ParamFile::load)
             .collect::<Result<Vec<_>, _>>()?;
+        let matched: Vec<(&ParamFile, &str)> = files
+            .iter()
+            .zip(&given)
+            .map(|(f, (_, name))| (f, name.as_str()))
+            .collect();
         let loaded: WithSimTime<C> =
-            params::node_params(&files, &fqn, &args.param_overrides(default_name))?;
+            params::node_params_matched(&matched, &fqn, &args.param_overrides(default_name))?;
         loaded
             .config
             .validate(&share)
@@ -790,21 +812,29 @@ mod tests {
             std::fs::write(&p, "{}").unwrap();
             p
         });
+        let node = |p: &PathBuf| (p.clone(), "/n".to_string());
         // As launch passes them: the package's files again, then the user's.
-        let given = vec![a.clone(), b.clone(), a.clone(), b.clone(), user.clone()];
-        assert_eq!(without_earlier_copies(given), [a.clone(), b, user.clone()]);
+        let given = [&a, &b, &a, &b, &user].map(node).to_vec();
+        assert_eq!(without_earlier_copies(given), [&a, &b, &user].map(node));
         // The same file by another path is the same file.
         let other = dir.path().join(".").join("a.yaml");
         assert_eq!(
-            without_earlier_copies(vec![a.clone(), user.clone(), other.clone()]),
-            [user, other]
+            without_earlier_copies([&a, &user, &other].map(node).to_vec()),
+            [&user, &other].map(node)
         );
         // Files that do not exist are compared as given (their load reports them).
         let gone = dir.path().join("gone.yaml");
         assert_eq!(
-            without_earlier_copies(vec![gone.clone(), a.clone()]),
-            [gone, a]
+            without_earlier_copies([&gone, &a].map(node).to_vec()),
+            [&gone, &a].map(node)
         );
+        // A node renamed by launch: the package's file as its defaults (its built name) and
+        // again for its new name; both stay.
+        let both = vec![
+            (a.clone(), "/n".to_string()),
+            (a.clone(), "/renamed".to_string()),
+        ];
+        assert_eq!(without_earlier_copies(both.clone()), both);
     }
 
     #[test]
