@@ -383,6 +383,20 @@ pub fn edge_points(obs: &EdgeObservation) -> Result<Vec<EdgePoint>, String> {
     if !obs.valid {
         return Err(obs.reason.clone());
     }
+    if let Some((i, p)) = obs
+        .points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
+    {
+        return Err(format!(
+            "point {i} of {} is not finite ({}, {}, {})",
+            obs.points.len(),
+            p.x,
+            p.y,
+            p.z
+        ));
+    }
     let pixels = obs.pixel_u.len() == obs.points.len() && obs.pixel_v.len() == obs.points.len();
     Ok(obs
         .points
@@ -453,6 +467,22 @@ mod tests {
 
     fn order() -> JointOrder {
         JointOrder::new((1..=6).map(|i| format!("joint_a{i}")).collect())
+    }
+
+    #[test]
+    fn an_observation_with_a_point_that_is_not_finite_is_refused_with_the_point() {
+        let point = |x: f64| crate::ros::msg::Point { x, y: 0.1, z: 0.0 };
+        let mut obs = EdgeObservation {
+            valid: true,
+            points: vec![point(0.6), point(f64::NAN)],
+            ..Default::default()
+        };
+        let why = edge_points(&obs).unwrap_err();
+        assert!(why.contains("point 1 of 2 is not finite (NaN"), "{why}");
+        obs.points[1] = point(0.61);
+        assert_eq!(edge_points(&obs).unwrap().len(), 2);
+        obs.points[0].z = f64::INFINITY;
+        assert!(edge_points(&obs).is_err());
     }
 
     #[test]
