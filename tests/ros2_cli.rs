@@ -113,8 +113,12 @@ fn ctrl_c(job: &Logged) {
     unsafe { libc::kill(-(job.pid() as libc::pid_t), libc::SIGINT) };
 }
 
-/// The YAML documents `ros2 topic echo` printed.
+/// The YAML documents `ros2 topic echo` printed (at least one).
 fn documents(text: &str) -> Vec<Value> {
+    assert!(
+        !text.trim().is_empty(),
+        "ros2 topic echo printed nothing (timed out)"
+    );
     text.split("\n---")
         .map(str::trim)
         .filter(|d| !d.is_empty())
@@ -602,4 +606,293 @@ fn ros2_interface_and_pkg_show_the_package() {
     );
     let prefix = ros2.ok(&["pkg", "prefix", "edge_servo"]);
     assert_eq!(Path::new(prefix.trim()), ros2.install.join("edge_servo"));
+}
+
+/// A `ros2 run` job: `ros2 run edge_servo <node> args...` in a process group of its own.
+fn ros2_run(ros2: &Ros2, node: &str, args: &[&str]) -> Logged {
+    let mut all = vec!["run", "edge_servo", node];
+    all.extend_from_slice(args);
+    ros2.spawn(node, &all)
+}
+
+/// `ros2 run edge_servo <node> --ros-args ...` for each node: the node renamed with
+/// `-r __node:=`, a topic remapped, a value from `-p` and one from `--params-file`, and
+/// `--log-level warn` (no info lines); `ros2 node`/`param` see all of it.
+#[test]
+fn ros2_run_takes_remaps_parameters_files_and_log_levels() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(ros2) = Ros2::new(ROS2_CLI[3]) else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    // (node, -p name:=value, what param get prints, a file's name: value, what get prints)
+    let cases = [
+        (
+            "sim_joint_state",
+            "seed:=7",
+            "Integer value is: 7",
+            "encoder_noise: 2.0e-5",
+            "Double value is: 2e-05",
+        ),
+        (
+            "sim_camera",
+            "period:=0.04",
+            "Double value is: 0.04",
+            "latency: 0.005",
+            "Double value is: 0.005",
+        ),
+        (
+            "edge_extractor",
+            "plane_z:=0.001",
+            "Double value is: 0.001",
+            "joint_history: 0.6",
+            "Double value is: 0.6",
+        ),
+        (
+            "impedance_trajectory",
+            "method:=impedance",
+            "String value is: impedance",
+            "n_i: 30",
+            "Integer value is: 30",
+        ),
+        (
+            "joint_feedforward",
+            "command_deadline:=0.005",
+            "Double value is: 0.005",
+            "rejoin_tolerance: 0.03",
+            "Double value is: 0.03",
+        ),
+    ];
+    let mut jobs = Vec::new();
+    for (node, p, _, from_file, _) in cases {
+        let file = tmp.path().join(format!("{node}.yaml"));
+        std::fs::write(
+            &file,
+            format!("/**:\n  ros__parameters:\n    {from_file}\n"),
+        )
+        .unwrap();
+        let name = format!("__node:=cli_{node}");
+        let remap = format!("/diagnostics:=/cli/{node}/diagnostics");
+        jobs.push(ros2_run(
+            &ros2,
+            node,
+            &[
+                "--ros-args",
+                "-r",
+                &name,
+                "-r",
+                &remap,
+                "-p",
+                p,
+                "--params-file",
+                file.to_str().unwrap(),
+                "--log-level",
+                "warn",
+            ],
+        ));
+    }
+    ros2.until(&["node", "list"], |out| {
+        cases
+            .iter()
+            .all(|(n, ..)| out.lines().any(|l| l == format!("/cli_{n}")))
+    });
+    for (node, p, from_p, from_file, from_file_printed) in cases {
+        let fqn = format!("/cli_{node}");
+        let name = p.split(":=").next().unwrap();
+        assert_eq!(
+            ros2.ok(&["param", "get", &fqn, name]).trim(),
+            from_p,
+            "{node}"
+        );
+        let name = from_file.split(':').next().unwrap();
+        assert_eq!(
+            ros2.ok(&["param", "get", &fqn, name]).trim(),
+            from_file_printed,
+            "{node}"
+        );
+        let info = ros2.until(&["node", "info", &fqn], |out| {
+            node_info_section(out, "Publishers").len() >= 3
+        });
+        let diagnostics = format!("/cli/{node}/diagnostics: diagnostic_msgs/msg/DiagnosticArray");
+        assert!(
+            node_info_section(&info, "Publishers").contains(&diagnostics),
+            "{diagnostics} not in:\n{info}"
+        );
+    }
+    for mut job in jobs {
+        assert!(
+            !job.log().contains("[INFO]"),
+            "--log-level warn:\n{}",
+            job.log()
+        );
+        assert_eq!(job.stop(), Some(0), "{}:\n{}", job.name, job.log());
+    }
+}
+
+/// The newest status `node` published on `/diagnostics`, from `ros2 topic echo`: its values.
+fn diagnostics_of(ros2: &Ros2, node: &str) -> std::collections::BTreeMap<String, String> {
+    let filter = format!("m.status[0].name == '{node}'");
+    let out = ros2.ok(&[
+        "topic",
+        "echo",
+        "--once",
+        "--full-length",
+        "--timeout",
+        "10",
+        "--filter",
+        &filter,
+        "/diagnostics",
+    ]);
+    let doc = &documents(&out)[0];
+    doc["status"][0]["values"]
+        .as_sequence()
+        .unwrap()
+        .iter()
+        .map(|kv| {
+            (
+                kv["key"].as_str().unwrap().to_owned(),
+                kv["value"].as_str().unwrap().to_owned(),
+            )
+        })
+        .collect()
+}
+
+fn counted(values: &std::collections::BTreeMap<String, String>, key: &str) -> u64 {
+    values
+        .get(key)
+        .unwrap_or_else(|| panic!("no {key} in {values:?}"))
+        .parse()
+        .unwrap()
+}
+
+/// `ros2 topic pub` as the input of the nodes: joint states into sim_camera, whose images reach
+/// edge_extractor, whose edge `ros2 topic echo --once` shows; that edge published back into
+/// impedance_trajectory, which plans from it; malformed and NaN input published the same way is
+/// counted in `/diagnostics` and no node dies.
+#[test]
+fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(ros2) = Ros2::new(ROS2_CLI[4]) else {
+        return;
+    };
+    let share = ros2.install.join("edge_servo/share/edge_servo");
+    let cell = edge_servo::cell::CellConfig::from_share_dir(&share).unwrap();
+    let names = cell.model.joint_names();
+    let joint_state = format!(
+        "{{header: {{stamp: now}}, name: {names:?}, position: {:?}}}",
+        cell.start.as_slice()
+    );
+    let mut camera = ros2_run(&ros2, "sim_camera", &[]);
+    let mut extractor = ros2_run(&ros2, "edge_extractor", &[]);
+    // Joint states that never move: without a wide divergence threshold the planner would see
+    // the robot not follow and stop at once (as tests/nodes_rclpy.rs does too).
+    let mut trajectory = ros2_run(
+        &ros2,
+        "impedance_trajectory",
+        &["--ros-args", "-p", "divergence_threshold:=1.0"],
+    );
+    // Its output discarded: `topic pub` prints every message, and a pipe nobody reads would
+    // stop it once full.
+    let mut joints = Running::spawn(
+        ros2.command(&[
+            "topic",
+            "pub",
+            "-r",
+            "50",
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            &joint_state,
+        ])
+        .stdout(std::process::Stdio::null()),
+    );
+    let edge = ros2.ok(&[
+        "topic",
+        "echo",
+        "--once",
+        "--full-length",
+        "--timeout",
+        "30",
+        "/edge_servo/edge",
+    ]);
+    let mut observation = documents(&edge).remove(0);
+    assert_eq!(observation["valid"], true, "{edge}");
+    assert!(observation["points"].as_sequence().unwrap().len() > 100);
+    assert_eq!(extractor.stop(), Some(0), "{}", extractor.log());
+
+    // The edge back in, stamped now, as another extractor would send it.
+    observation["header"]["stamp"] = Value::from("now");
+    let yaml = serde_yaml_ng::to_string(&observation).unwrap();
+    let file = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(file.path(), &yaml).unwrap();
+    let stdin = std::fs::File::open(file.path()).unwrap();
+    let mut edges = Running::spawn(
+        ros2.command(&[
+            "topic",
+            "pub",
+            "-r",
+            "20",
+            "--stdin",
+            "/edge_servo/edge",
+            "edge_servo/msg/EdgeObservation",
+        ])
+        .stdin(stdin)
+        .stdout(std::process::Stdio::null()),
+    );
+    let planned = documents(&ros2.ok(&[
+        "topic",
+        "echo",
+        "--once",
+        "--timeout",
+        "30",
+        "/edge_servo/desired_trajectory",
+    ]));
+    assert_eq!(planned[0]["points"].as_sequence().unwrap().len(), 16);
+    assert_eq!(planned[0]["joint_names"].as_sequence().unwrap().len(), 6);
+    let before = diagnostics_of(&ros2, "impedance_trajectory");
+    assert!(counted(&before, "observations") > 0, "{before:?}");
+
+    // Bad input, the same way.
+    let camera_before = counted(&diagnostics_of(&ros2, "sim_camera"), "joint_states_dropped");
+    for (topic, kind, values) in [
+        (
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            "{header: {stamp: now}, name: [joint_a1], position: [.nan]}".to_owned(),
+        ),
+        (
+            "/edge_servo/edge",
+            "edge_servo/msg/EdgeObservation",
+            "{header: {stamp: now}, valid: true, points: [{x: .nan, y: 0.0, z: 0.0}], \
+             pixel_u: [1.0], pixel_v: [1.0]}"
+                .to_owned(),
+        ),
+    ] {
+        ros2.ok(&[
+            "topic", "pub", "--times", "3", "-r", "10", topic, kind, &values,
+        ]);
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let after = diagnostics_of(&ros2, "impedance_trajectory");
+    assert!(
+        counted(&after, "joint_states_dropped") > counted(&before, "joint_states_dropped"),
+        "{before:?}\n{after:?}"
+    );
+    assert!(
+        counted(&after, "observations_invalid") > counted(&before, "observations_invalid"),
+        "{before:?}\n{after:?}"
+    );
+    let camera_after = counted(&diagnostics_of(&ros2, "sim_camera"), "joint_states_dropped");
+    assert!(
+        camera_after > camera_before,
+        "{camera_before} -> {camera_after}"
+    );
+
+    // Nobody died of it.
+    for job in [&mut camera, &mut trajectory] {
+        assert!(job.alive(), "{} exited:\n{}", job.name, job.log());
+    }
+    edges.stop();
+    joints.stop();
+    assert_eq!(trajectory.stop(), Some(0), "{}", trajectory.log());
+    assert_eq!(camera.stop(), Some(0), "{}", camera.log());
 }

@@ -138,16 +138,23 @@ impl Logged {
         self.running.pid()
     }
 
+    /// Whether it is still running.
+    pub fn alive(&mut self) -> bool {
+        !self.running.exited()
+    }
+
     /// Waits up to `timeout` for the exit; its code (None: still running or killed by a signal).
     pub fn wait(&mut self, timeout: Duration) -> Option<i32> {
         let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
+        loop {
             if let Some(Ok(Some(status))) = self.running.0.as_mut().map(|c| c.try_wait()) {
                 return status.code();
             }
+            if Instant::now() >= deadline {
+                return None;
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
-        None
     }
 
     /// What it printed on stderr so far.
