@@ -175,26 +175,24 @@ case "$cli_source" in
     vendor|upstream) ;;
     *) die "EDGE_SERVO_ROS2CLI must be vendor or upstream, not '$cli_source'" ;;
 esac
+# The upstream commit of each repository (vendor/README.md), and the package directories in it.
+declare -A CLI_COMMIT=(
+    [rosidl_runtime_py]=df2361f64ecb85f65f4bf22e804424e0f1ac4197
+    [ros2cli]=de6cd27284937044d8dff47a617581c28865210c
+    [launch]=09403fcebedb68dd259e9ab6b35bd8712b6596ec
+    [launch_ros]=62c56e53e86812023697fe330c83d327f54e7b18
+)
 CLI_PACKAGES=(
-    "rosidl_runtime_py df2361f64ecb85f65f4bf22e804424e0f1ac4197 rosidl_runtime_py ."
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2cli"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2topic"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2node"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2param"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2service"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2pkg"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2run"
-    "ros2cli de6cd27284937044d8dff47a617581c28865210c ros2cli ros2interface"
-    "launch 09403fcebedb68dd259e9ab6b35bd8712b6596ec launch launch"
-    "launch 09403fcebedb68dd259e9ab6b35bd8712b6596ec launch launch_xml"
-    "launch 09403fcebedb68dd259e9ab6b35bd8712b6596ec launch launch_yaml"
-    "launch_ros 62c56e53e86812023697fe330c83d327f54e7b18 launch_ros launch_ros"
-    "launch_ros 62c56e53e86812023697fe330c83d327f54e7b18 launch_ros ros2launch"
+    "rosidl_runtime_py ."
+    "ros2cli ros2cli" "ros2cli ros2topic" "ros2cli ros2node" "ros2cli ros2param"
+    "ros2cli ros2service" "ros2cli ros2pkg" "ros2cli ros2run" "ros2cli ros2interface"
+    "launch launch" "launch launch_xml" "launch launch_yaml"
+    "launch_ros launch_ros" "launch_ros ros2launch"
 )
 if [ "$cli_source" = vendor ]; then
     cli_want="$( { echo "$want"; cat "$VENDOR/SHA256SUMS"; } | sha256sum | cut -d' ' -f1)"
 else
-    cli_want="$( { echo "$want upstream"; printf '%s\n' "${CLI_PACKAGES[@]}"; } | sha256sum | cut -d' ' -f1)"
+    cli_want="$( { echo "$want upstream"; printf '%s\n' "${CLI_PACKAGES[@]}" "${CLI_COMMIT[@]}"; } | sha256sum | cut -d' ' -f1)"
 fi
 if [ "$do_force" = 0 ] && [ "$cli_want" = "$(cat "$CLI_STAMP" 2>/dev/null || true)" ] && [ -x "$VENV/bin/ros2" ]; then
     log "ros2 command line up to date ($(cat "$VENV/.edge-servo-ros2cli-source" 2>/dev/null))"
@@ -206,21 +204,22 @@ else
         (cd "$VENDOR" && sha256sum --quiet -c SHA256SUMS) \
             || die "the tarballs in $VENDOR do not match $VENDOR/SHA256SUMS"
         src="$(mktemp -d "${TMPDIR:-/tmp}/edge-servo-ros2cli.XXXXXX")"
-        for t in ros2cli rosidl_runtime_py launch launch_ros; do
-            tar -xzf "$VENDOR/$t-jazzy.tar.gz" -C "$src"
+        for repo in "${!CLI_COMMIT[@]}"; do
+            tar -xzf "$VENDOR/$repo-jazzy.tar.gz" -C "$src"
         done
         for p in "${CLI_PACKAGES[@]}"; do
-            read -r repo _ dir sub <<< "$p"
-            targets+=("$src/$dir/$sub")
+            read -r repo sub <<< "$p"
+            targets+=("$src/$repo/$sub")
         done
         from="the repository's vendor/ (upstream jazzy snapshots, see vendor/README.md)"
     else
         for p in "${CLI_PACKAGES[@]}"; do
-            read -r repo commit _ sub <<< "$p"
+            read -r repo sub <<< "$p"
+            url="git+https://github.com/ros2/$repo@${CLI_COMMIT[$repo]}"
             if [ "$sub" = . ]; then
-                targets+=("git+https://github.com/ros2/$repo@$commit")
+                targets+=("$url")
             else
-                targets+=("git+https://github.com/ros2/$repo@$commit#subdirectory=$sub")
+                targets+=("$url#subdirectory=$sub")
             fi
         done
         from="github.com/ros2 at the commits of vendor/README.md"
