@@ -389,10 +389,9 @@ impl<C: NodeConfig> RosNode<C> {
                 .collect();
         given.extend(args.params_files.iter().map(|p| (p.clone(), fqn.clone())));
         let given = without_earlier_copies(given);
-        let paths: Vec<PathBuf> = given.iter().map(|(p, _)| p.clone()).collect();
-        let files = paths
+        let files = given
             .iter()
-            .map(ParamFile::load)
+            .map(|(p, _)| ParamFile::load(p))
             .collect::<Result<Vec<_>, _>>()?;
         let matched: Vec<(&ParamFile, &str)> = files
             .iter()
@@ -535,9 +534,9 @@ impl<C: NodeConfig> RosNode<C> {
                 "all interfaces"
             },
             realtime.map_or(String::new(), |p| format!(", SCHED_FIFO priority {p}")),
-            paths
+            given
                 .iter()
-                .map(|p| p.display().to_string())
+                .map(|(p, _)| p.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
