@@ -107,12 +107,6 @@ impl Drop for Ros2 {
     }
 }
 
-/// Ctrl-C in the terminal: SIGINT to the whole foreground process group.
-fn ctrl_c(job: &Logged) {
-    // SAFETY: kill(2) on the process group our child leads.
-    unsafe { libc::kill(-(job.pid() as libc::pid_t), libc::SIGINT) };
-}
-
 /// The YAML documents `ros2 topic echo` printed (at least one).
 fn documents(text: &str) -> Vec<Value> {
     assert!(
@@ -448,7 +442,7 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
     }
 
     // Ctrl-C: every node stops cleanly, without escalation.
-    ctrl_c(&launch);
+    launch.interrupt();
     let code = launch.wait(Duration::from_secs(20));
     let log = launch.log();
     assert_eq!(code, Some(0), "{log}");
@@ -556,7 +550,7 @@ fn ros2_launch_takes_every_argument_and_refuses_wrong_values() {
         launch.log()
     );
     let mut launch = launch;
-    ctrl_c(&launch);
+    launch.interrupt();
     assert_eq!(
         launch.wait(Duration::from_secs(20)),
         Some(0),

@@ -90,33 +90,24 @@ pub struct Logged {
 impl Logged {
     /// Spawns `c` as `name`, its stdout discarded and its stderr collected.
     pub fn spawn(name: &str, c: &mut Command) -> Self {
-        use std::io::{BufRead, BufReader};
         let mut running = Running::spawn(c.stdout(Stdio::null()).stderr(Stdio::piped()));
         let stderr = running.0.as_mut().and_then(|c| c.stderr.take()).unwrap();
-        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-        let sink = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                sink.lock().unwrap().push(line);
-            }
-        });
-        Logged {
-            name: name.into(),
-            running,
-            lines,
-        }
+        Self::collecting(name, running, vec![Box::new(stderr)])
     }
 
     /// Spawns `c` as `name` with its stdout and stderr both collected, line by line in the
     /// order they come (as a terminal shows them).
     pub fn spawn_both(name: &str, c: &mut Command) -> Self {
-        use std::io::{BufRead, BufReader, Read};
         let mut running = Running::spawn(c.stdout(Stdio::piped()).stderr(Stdio::piped()));
         let child = running.0.as_mut().unwrap();
-        let pipes: [Box<dyn Read + Send>; 2] = [
-            Box::new(child.stdout.take().unwrap()),
-            Box::new(child.stderr.take().unwrap()),
-        ];
+        let stdout = child.stdout.take().unwrap();
+        let stderr = child.stderr.take().unwrap();
+        Self::collecting(name, running, vec![Box::new(stdout), Box::new(stderr)])
+    }
+
+    /// `running`, each line of `pipes` collected as it comes, one thread per pipe.
+    fn collecting(name: &str, running: Running, pipes: Vec<Box<dyn std::io::Read + Send>>) -> Self {
+        use std::io::{BufRead, BufReader};
         let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         for pipe in pipes {
             let sink = lines.clone();
@@ -133,9 +124,10 @@ impl Logged {
         }
     }
 
-    /// Its process id (a process group's, when it leads one).
-    pub fn pid(&self) -> u32 {
-        self.running.pid()
+    /// SIGINT without waiting, as Ctrl-C in the terminal: to its process group when it leads
+    /// one ([`Running::signal`]).
+    pub fn interrupt(&self) {
+        self.running.signal(libc::SIGINT);
     }
 
     /// Whether it is still running.

@@ -47,13 +47,19 @@ pub fn sourced(install: &std::path::Path, domain: u16, program: &str) -> Command
     cmd.arg("-c")
         .arg(r#"source "$0/setup.bash" && exec "$@""#)
         .arg(install)
-        .arg(program)
-        .current_dir("/")
+        .arg(program);
+    as_a_terminal(&mut cmd, domain);
+    cmd
+}
+
+/// From `/` (outside the repository), without EDGE_SERVO_SHARE, on `domain` and the loopback
+/// interface, stdin closed.
+fn as_a_terminal(cmd: &mut Command, domain: u16) {
+    cmd.current_dir("/")
         .env_remove("EDGE_SERVO_SHARE")
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         .stdin(std::process::Stdio::null());
-    cmd
 }
 
 /// The real `ros2` command line (the venv's, from the vendored ros2cli and launch) in a shell
@@ -65,12 +71,8 @@ pub fn ros2(install: &std::path::Path, domain: u16) -> Command {
     cmd.arg("-c")
         .arg(r#"source "$0/scripts/ros-env.sh" && source "$1/setup.bash" && shift && exec ros2 "$@""#)
         .arg(ROOT)
-        .arg(install)
-        .current_dir("/")
-        .env_remove("EDGE_SERVO_SHARE")
-        .env("ROS_DOMAIN_ID", domain.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .stdin(std::process::Stdio::null());
+        .arg(install);
+    as_a_terminal(&mut cmd, domain);
     cmd
 }
 
