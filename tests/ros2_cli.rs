@@ -806,6 +806,10 @@ fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
         "--full-length",
         "--timeout",
         "30",
+        // The first images come before the camera has a joint state history to stamp them
+        // with a pose: the extractor reports those invalid.
+        "--filter",
+        "m.valid",
         "/edge_servo/edge",
     ]);
     let mut observation = documents(&edge).remove(0);
@@ -847,11 +851,14 @@ fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
 
     // Bad input, the same way.
     let camera_before = counted(&diagnostics_of(&ros2, "sim_camera"), "joint_states_dropped");
-    for (topic, kind, values) in [
+    // (topic, type, message, subscribers to wait for: sim_camera and impedance_trajectory
+    // read joint states, impedance_trajectory edges)
+    for (topic, kind, values, readers) in [
         (
             "/joint_states",
             "sensor_msgs/msg/JointState",
             "{header: {stamp: now}, name: [joint_a1], position: [.nan]}".to_owned(),
+            "2",
         ),
         (
             "/edge_servo/edge",
@@ -859,10 +866,11 @@ fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
             "{header: {stamp: now}, valid: true, points: [{x: .nan, y: 0.0, z: 0.0}], \
              pixel_u: [1.0], pixel_v: [1.0]}"
                 .to_owned(),
+            "1",
         ),
     ] {
         ros2.ok(&[
-            "topic", "pub", "--times", "3", "-r", "10", topic, kind, &values,
+            "topic", "pub", "--times", "3", "-r", "10", "-w", readers, topic, kind, &values,
         ]);
     }
     std::thread::sleep(Duration::from_millis(1500));

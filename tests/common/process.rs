@@ -46,13 +46,16 @@ impl Running {
     }
 
     /// Sends `signal` unless it has exited, waits 5 s for the exit (then SIGKILL); what it
-    /// printed, if captured.
+    /// printed, if captured. When it led a process group, what is left of the group is killed
+    /// too (a node `ros2 run` started and outlived it would run on into the next test).
     pub fn stop_with(&mut self, signal: libc::c_int) -> Output {
         if !self.exited() {
             self.signal(signal);
         }
         let child = self.0.take().expect("running");
         let pid = child.id();
+        // SAFETY: getpgid(2) on our own child, not reaped yet (a zombie keeps its group).
+        let leads_group = unsafe { libc::getpgid(pid as libc::pid_t) } == pid as libc::pid_t;
         let waiter = std::thread::spawn(move || child.wait_with_output().unwrap());
         let deadline = Instant::now() + Duration::from_secs(5);
         while !waiter.is_finished() && Instant::now() < deadline {
@@ -62,7 +65,12 @@ impl Running {
             // SAFETY: as above.
             unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
         }
-        waiter.join().unwrap()
+        let output = waiter.join().unwrap();
+        if leads_group {
+            // SAFETY: kill(2) on the group it led: the id is not reused while a member lives.
+            unsafe { libc::kill(-(pid as libc::pid_t), libc::SIGKILL) };
+        }
+        output
     }
 
     /// SIGINT, as Ctrl-C; the exit code (None: it had to be killed, or died of a signal).
