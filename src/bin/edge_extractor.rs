@@ -84,7 +84,7 @@ fn run() -> Result<()> {
             let now = clock();
             for obs in extractor.poll(now) {
                 let arrived = now - obs.waited;
-                let _ = edges.publish(edge_observation(
+                edges.publish(edge_observation(
                     Time::from_nanos(obs.stamp_ns),
                     &obs.frame_id,
                     obs.camera_pose.as_ref(),

@@ -86,16 +86,16 @@ fn run() -> Result<()> {
                     }
                     let stamp = msg.header.stamp;
                     let header = Header { stamp, frame_id: base.clone() };
-                    let _ = trajectories.publish(order.to_trajectory(stamp, &out.joints, t0));
+                    trajectories.publish(order.to_trajectory(stamp, &out.joints, t0));
                     let used = state.newest_exposure().map_or(0, |e| (e * 1e9).round() as i64);
                     trace.event("trajectory", stamp.to_nanos(), used);
                     let orientation = state.generator().reference().orientation();
-                    let _ = sensed_paths.publish(path(
+                    sensed_paths.publish(path(
                         header.clone(),
                         out.sensed.iter().map(|s| s.0),
                         &orientation,
                     ));
-                    let _ = desired_paths.publish(path(
+                    desired_paths.publish(path(
                         header,
                         out.positions.iter().copied(),
                         &orientation,

@@ -142,8 +142,8 @@ fn run() -> Result<()> {
 /// Where the answers go.
 struct Output {
     order: JointOrder,
-    commands: ros2_client::dds::Publisher<Float64MultiArray>,
-    trajectory_commands: ros2_client::dds::Publisher<JointTrajectory>,
+    commands: edge_servo::ros::publisher::Publisher<Float64MultiArray>,
+    trajectory_commands: edge_servo::ros::publisher::Publisher<JointTrajectory>,
     cycle: f64,
     period: PeriodStats,
     trace: Trace,
@@ -153,15 +153,12 @@ impl Output {
     fn publish(&mut self, reply: Option<Reply>) {
         let Some(r) = reply else { return };
         let stamp = Time::from_nanos(r.stamp_ns);
-        let _ = match r.trajectory {
+        // A refusal is counted by the publisher and reported by the node.
+        match r.trajectory {
             Some(points) => self
                 .trajectory_commands
-                .publish(self.order.to_trajectory(stamp, &points, self.cycle))
-                .is_ok(),
-            None => self
-                .commands
-                .publish(command_message(&r.answer.command))
-                .is_ok(),
+                .publish(self.order.to_trajectory(stamp, &points, self.cycle)),
+            None => self.commands.publish(command_message(&r.answer.command)),
         };
         self.trace.event("command", r.stamp_ns, 0);
         self.period.tick(Instant::now());

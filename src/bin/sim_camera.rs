@@ -57,8 +57,8 @@ fn run() -> Result<()> {
                 stamp: time(field.exposure),
                 frame_id: config.cell.camera_frame.clone(),
             };
-            let _ = infos.publish(camera_info(header.clone(), &config.camera));
-            let _ = images.publish(Image {
+            infos.publish(camera_info(header.clone(), &config.camera));
+            images.publish(Image {
                 header,
                 height: h,
                 width: w,

@@ -86,10 +86,10 @@ fn run() -> Result<()> {
             continue;
         }
         if let Some(c) = &clock {
-            let _ = c.publish(Clock { clock: stamp });
+            c.publish(Clock { clock: stamp });
         }
         let state = robot.state();
-        let _ = states.publish(order.to_joint_state(stamp, &state.position, &state.velocity));
+        states.publish(order.to_joint_state(stamp, &state.position, &state.velocity));
         let published = wall_ns();
 
         // The command for this cycle is the newest that arrives before it ends.

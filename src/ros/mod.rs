@@ -20,6 +20,8 @@ pub mod msgdef;
 #[cfg(feature = "ros")]
 pub mod parameters;
 #[cfg(feature = "ros")]
+pub mod publisher;
+#[cfg(feature = "ros")]
 pub mod raw;
 #[cfg(feature = "ros")]
 pub mod timing;

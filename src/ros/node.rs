@@ -16,7 +16,7 @@ use std::time::Duration;
 use anyhow::{anyhow, Context as _, Result};
 use ros2_client::builtin_interfaces::Time;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
-use ros2_client::dds::{Context, NodeLoggingHandle, Publisher, RosoutRaw, Subscription};
+use ros2_client::dds::{Context, NodeLoggingHandle, RosoutRaw, Subscription};
 use ros2_client::log::LogLevel as RosLogLevel;
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{Name, NodeName, NodeOptions, ParameterValue, QosProfile};
@@ -25,10 +25,12 @@ use serde_yaml_ng::Value;
 
 use crate::cell;
 use crate::config::NodeConfig;
+use crate::nodes::diagnostics::{Health, Level};
 use crate::params::{self, ParamFile};
 use crate::ros::args::{self, LogLevel, RosArgs};
 use crate::ros::msg::{Clock, DiagnosticArray, DiagnosticStatus, Header, KeyValue};
 use crate::ros::parameters;
+use crate::ros::publisher::{Publisher, Refusals};
 use crate::ros::RosMessage;
 
 /// Sensor data: best effort, keep the last few (REP 2003).
@@ -92,6 +94,8 @@ pub struct RosNode<C: NodeConfig> {
     clock_sub: Option<Subscription<Clock>>,
     logger: NodeLoggingHandle,
     diagnostics: Option<Publisher<DiagnosticArray>>,
+    /// What each publisher of the node could not publish, reported on `/diagnostics`.
+    refusals: Refusals,
     /// When the next report on `/diagnostics` is due (once a second, or at once after
     /// [`Self::report_soon`]).
     next_report: std::time::Instant,
@@ -509,6 +513,7 @@ impl<C: NodeConfig> RosNode<C> {
             clock_sub: None,
             logger,
             diagnostics: None,
+            refusals: Refusals::default(),
             next_report: std::time::Instant::now(),
             dds: Arc::new(DdsWatch::current()),
         };
@@ -591,8 +596,12 @@ impl<C: NodeConfig> RosNode<C> {
         let t = node
             .create_topic(&name, M::message_type_name(), qos)
             .map_err(|e| anyhow!("topic {topic}: {e:?}"))?;
-        node.create_publisher::<M>(&t, None)
-            .map_err(|e| anyhow!("publisher on {topic}: {e:?}"))
+        let inner = node
+            .create_publisher::<M>(&t, None)
+            .map_err(|e| anyhow!("publisher on {topic}: {e:?}"))?;
+        let (publisher, unpublished) = Publisher::new(inner, topic);
+        self.refusals.watch(unpublished);
+        Ok(publisher)
     }
 
     /// A subscription to `M` on `topic` (remapped).
@@ -728,7 +737,7 @@ impl<C: NodeConfig> RosNode<C> {
             hardware_id: "edge_servo".into(),
             values,
         };
-        let _ = publisher.publish(DiagnosticArray {
+        publisher.publish(DiagnosticArray {
             header: Header {
                 stamp: self.stamp(),
                 frame_id: String::new(),
@@ -751,25 +760,34 @@ impl<C: NodeConfig> RosNode<C> {
     /// Publishes the node's status: its health and its typed values (one serde struct per
     /// node, `crate::nodes::*Diagnostics`, as key/value pairs). The next report is then due a
     /// second later.
-    pub fn report<T: serde::Serialize>(
-        &mut self,
-        health: &crate::nodes::diagnostics::Health,
-        values: &T,
-    ) {
+    pub fn report<T: serde::Serialize>(&mut self, health: &Health, values: &T) {
         self.next_report = std::time::Instant::now() + std::time::Duration::from_secs(1);
-        self.publish_status(
-            health.level.byte(),
-            &health.message,
-            DiagnosticStatus::key_values(values),
-        );
+        let (refused, total) = self.refusals.since_last();
+        let mut health = health.clone();
+        if !refused.is_empty() {
+            let said = refused
+                .iter()
+                .map(|(topic, n, why)| format!("{n} messages on {topic} not published ({why})"))
+                .collect::<Vec<_>>()
+                .join("; ");
+            self.warn(&said);
+            if health.level < Level::Warn {
+                health = Health::warn(said);
+            } else {
+                health.message = format!("{}; {said}", health.message);
+            }
+        }
+        let mut values = DiagnosticStatus::key_values(values);
+        values.push(KeyValue {
+            key: "messages_unpublished".into(),
+            value: total.to_string(),
+        });
+        self.publish_status(health.level.byte(), &health.message, values);
     }
 
     /// Publishes the report `make` gives when one is due (see [`Self::report_due`] and
     /// [`Self::report`]); `make` runs only then.
-    pub fn report_when_due<T: serde::Serialize>(
-        &mut self,
-        make: impl FnOnce() -> (crate::nodes::diagnostics::Health, T),
-    ) {
+    pub fn report_when_due<T: serde::Serialize>(&mut self, make: impl FnOnce() -> (Health, T)) {
         if self.report_due() {
             let (health, values) = make();
             self.report(&health, &values);
