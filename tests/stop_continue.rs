@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use common::cell::{fresh_domain, Cell, NODES};
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::DiagnosticArray;
-use edge_servo::ros::topics::{cell_topic, COMMANDS, DIAGNOSTICS};
+use edge_servo::ros::topics::{cell_topic, CAMERA_INFO, COMMANDS, DIAGNOSTICS, EDGE};
 use edge_servo::tools::record::Recorder;
 
 fn ns_now() -> u64 {
@@ -32,6 +32,8 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
     let topics = [
         *cell_topic(DIAGNOSTICS).unwrap(),
         *cell_topic(COMMANDS).unwrap(),
+        *cell_topic(CAMERA_INFO).unwrap(),
+        *cell_topic(EDGE).unwrap(),
     ];
     let recorder = Recorder::start(&bag, &topics).unwrap();
     let mut cell = Cell::new(domain);
@@ -51,9 +53,10 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
     }
     std::thread::sleep(Duration::from_secs(1));
 
-    // (node, wall time after its last continue [ns since the epoch])
+    // (node, wall times before its first stop and after its last continue [ns since the epoch])
     let mut resumed = Vec::new();
     for node in NODES {
+        let paused = ns_now();
         let before = cell.threads(node);
         assert!(
             before.iter().filter(|t| t.starts_with("RustDDS")).count() >= 2,
@@ -74,7 +77,7 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
                 cell.log_tail(node)
             );
         }
-        resumed.push((node, ns_now()));
+        resumed.push((node, paused, ns_now()));
         assert!(cell.exited().is_empty(), "{:?}", cell.exited());
     }
     std::thread::sleep(Duration::from_secs(2));
@@ -85,7 +88,8 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
     // Each node published diagnostics after its last stop, and commands kept flowing to the end.
     let reader = BagReader::open(&bag).unwrap();
     let mut commands_at_end = 0;
-    let mut diagnostics_after: Vec<(String, u64)> = Vec::new();
+    // (topic or diagnostics status name, log time [ns])
+    let mut seen: Vec<(String, u64)> = Vec::new();
     for m in reader.messages() {
         let m = m.unwrap();
         if m.topic.name == COMMANDS && m.log_time_ns + 1_000_000_000 > end {
@@ -94,21 +98,65 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
         if m.topic.name == DIAGNOSTICS {
             let d: DiagnosticArray = m.decode().unwrap();
             for s in d.status {
-                diagnostics_after.push((s.name, m.log_time_ns));
+                seen.push((s.name, m.log_time_ns));
             }
+        } else {
+            seen.push((m.topic.name.clone(), m.log_time_ns));
         }
     }
-    for (node, t) in &resumed {
-        let n = diagnostics_after
-            .iter()
-            .filter(|(name, at)| name.ends_with(node) && at > t)
-            .count();
-        assert!(n >= 1, "no diagnostics from {node} after it was continued");
+    // On a failure, everything the recorder heard around each node's stops, and its log.
+    let count = |what: &dyn Fn(&str) -> bool, from: u64, to: u64| {
+        seen.iter()
+            .filter(|(n, at)| what(n) && *at > from && *at <= to)
+            .count()
+    };
+    let report = || {
+        let mut out = String::new();
+        for (node, from, t) in &resumed {
+            let of_node = |n: &str| n.ends_with(node);
+            out += &format!(
+                "{node}: diagnostics before its stops {}, after them {} (last at {:.2} s before the end); \
+                 over the same spans camera_info {} / {}, edges {} / {}, commands {} / {}\n{}\n",
+                count(&of_node, 0, *from),
+                count(&of_node, *t, u64::MAX),
+                seen.iter()
+                    .filter(|(n, _)| of_node(n))
+                    .map(|(_, at)| *at)
+                    .max()
+                    .map_or(f64::NAN, |at| (end as f64 - at as f64) * 1e-9),
+                count(&|n: &str| n == CAMERA_INFO, 0, *from),
+                count(&|n: &str| n == CAMERA_INFO, *t, u64::MAX),
+                count(&|n: &str| n == EDGE, 0, *from),
+                count(&|n: &str| n == EDGE, *t, u64::MAX),
+                count(&|n: &str| n == COMMANDS, 0, *from),
+                count(&|n: &str| n == COMMANDS, *t, u64::MAX),
+                cell.log_tail(node),
+            );
+        }
+        out
+    };
+    for (node, _, t) in &resumed {
+        let n = count(&|n: &str| n.ends_with(node), *t, u64::MAX);
+        assert!(
+            n >= 1,
+            "no diagnostics from {node} after it was continued\n{}",
+            report()
+        );
+    }
+    // The camera and the extractor went on too (their output after the last continue).
+    let last = resumed.last().unwrap().2;
+    for topic in [CAMERA_INFO, EDGE] {
+        assert!(
+            count(&|n: &str| n == topic, last, u64::MAX) > 20,
+            "{topic} stopped\n{}",
+            report()
+        );
     }
     // The last second before the stop: 83 cycles of 12 ms.
     assert!(
         commands_at_end > 40,
-        "{commands_at_end} commands in the last second"
+        "{commands_at_end} commands in the last second\n{}",
+        report()
     );
     for (node, code) in exits {
         assert_eq!(code, Some(0), "{node} did not exit cleanly");
