@@ -12,7 +12,7 @@
 //! `src/zenoh_backend/node.rs`). Fields not honored by a backend are
 //! documented as no-ops there (logged once at `debug` level).
 
-use crate::parameters::{Parameter, ParameterValue, SetParametersResult};
+use crate::parameters::{Parameter, ParameterDescription, ParameterValue, SetParametersResult};
 
 /// Signature of a user-supplied parameter validator / set-action callback
 /// (see [`NodeOptions::parameter_validator`] /
@@ -37,6 +37,7 @@ pub struct NodeOptions {
   pub(crate) allow_undeclared_parameters: bool,
   pub(crate) parameter_validator: Option<Box<ParameterFunc>>,
   pub(crate) parameter_set_action: Option<Box<ParameterFunc>>,
+  pub(crate) parameter_descriptions: std::collections::BTreeMap<String, ParameterDescription>,
 }
 
 impl NodeOptions {
@@ -52,6 +53,7 @@ impl NodeOptions {
       allow_undeclared_parameters: false,
       parameter_validator: None,
       parameter_set_action: None,
+      parameter_descriptions: std::collections::BTreeMap::new(),
     }
   }
   pub fn enable_rosout(self, enable_rosout: bool) -> NodeOptions {
@@ -84,6 +86,15 @@ impl NodeOptions {
       enable_rosout_reading,
       ..self
     }
+  }
+
+  /// What `describe_parameters` answers for `name` (`ros2 param describe`): its description,
+  /// constraints in words and whether it is read-only. Without it a parameter is described as
+  /// writable, with no description. The type always follows the value. The store does not
+  /// enforce `read_only` itself: the validator refuses such sets, with its reason.
+  pub fn describe_parameter(mut self, name: &str, description: ParameterDescription) -> NodeOptions {
+    self.parameter_descriptions.insert(name.to_owned(), description);
+    self
   }
 
   pub fn declare_parameter(mut self, name: &str, value: ParameterValue) -> NodeOptions {

@@ -236,6 +236,18 @@ impl ParameterDescriptor {
   }
 }
 
+/// What a node says of one parameter when described, beside its type
+/// ([`crate::NodeOptions::describe_parameter`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ParameterDescription {
+  /// What the parameter is, with its unit.
+  pub description: String,
+  /// Constraints in words that a range cannot express.
+  pub additional_constraints: String,
+  /// Whether it keeps its start-up value.
+  pub read_only: bool,
+}
+
 /// Optional Limits for a numeric [`Parameter`]
 pub enum NumericRange {
   NotSpecified,
@@ -351,6 +363,7 @@ pub(crate) struct ParameterStore {
   validator: Option<Mutex<Box<ParameterFunc>>>,
   set_action: Option<Mutex<Box<ParameterFunc>>>,
   use_sim_time: AtomicBool,
+  descriptions: BTreeMap<String, ParameterDescription>,
 }
 
 impl ParameterStore {
@@ -384,12 +397,20 @@ impl ParameterStore {
       validator: validator.map(Mutex::new),
       set_action: set_action.map(Mutex::new),
       use_sim_time: AtomicBool::new(false),
+      descriptions: BTreeMap::new(),
     };
     for (name, value) in &initial {
       store.check_value(name, value)?;
       store.run_set_action(name, value)?;
     }
     Ok(store)
+  }
+
+  /// The store, describing its parameters as `descriptions` says
+  /// ([`Self::describe`]).
+  pub fn with_descriptions(mut self, descriptions: BTreeMap<String, ParameterDescription>) -> Self {
+    self.descriptions = descriptions;
+    self
   }
 
   pub fn allow_undeclared(&self) -> bool {
@@ -429,7 +450,15 @@ impl ParameterStore {
     names
       .iter()
       .map(|name| match values.get(name) {
-        Some(value) => ParameterDescriptor::from_value(name, value),
+        Some(value) => {
+          let mut d = ParameterDescriptor::from_value(name, value);
+          if let Some(given) = self.descriptions.get(name) {
+            d.description = given.description.clone();
+            d.additional_constraints = given.additional_constraints.clone();
+            d.read_only = given.read_only;
+          }
+          d
+        }
         None => ParameterDescriptor::unknown(name),
       })
       .collect()
@@ -696,7 +725,24 @@ pub mod raw {
 mod tests {
   use std::sync::{Arc, Mutex};
 
-  use super::{Parameter, ParameterStore, ParameterValue};
+  use super::{Parameter, ParameterDescription, ParameterStore, ParameterValue};
+
+  #[test]
+  fn described_parameters_answer_with_their_description() {
+    let described = ParameterDescription {
+      description: "horizon [cycles]".into(),
+      additional_constraints: "at start-up only".into(),
+      read_only: true,
+    };
+    let s = store(false).with_descriptions([("p".to_string(), described)].into());
+    let d = s.describe(&["p".into(), "use_sim_time".into(), "q".into()]);
+    assert_eq!(d[0].description, "horizon [cycles]");
+    assert_eq!(d[0].additional_constraints, "at start-up only");
+    assert!(d[0].read_only);
+    // Not described: writable, the upstream text; unknown: unknown.
+    assert!(!d[1].read_only);
+    assert_eq!(d[2].description, "unknown parameter");
+  }
 
   fn param(name: &str, value: ParameterValue) -> Parameter {
     Parameter {
