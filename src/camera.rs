@@ -81,7 +81,7 @@ pub enum CameraError {
 }
 
 /// Calibration as sensor_msgs/CameraInfo carries it (row-major matrices).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraIntrinsics {
     /// Image width [px].

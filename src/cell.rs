@@ -35,7 +35,7 @@ pub enum CellError {
 }
 
 /// Parameters every node shares.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CellParams {
     /// URDF of the robot, relative to the package share directory unless absolute.

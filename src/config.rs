@@ -22,7 +22,7 @@ use crate::robot::SimRobotParams;
 use crate::trajectory::TrajectoryParams;
 
 /// `sim_joint_state`: the simulated robot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(default)]
 pub struct SimJointStateConfig {
     /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
@@ -40,7 +40,7 @@ pub struct SimJointStateConfig {
 }
 
 /// `sim_camera`: renders the layout from the camera pose at each exposure.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct SimCameraConfig {
     /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
@@ -72,7 +72,7 @@ impl Default for SimCameraConfig {
 }
 
 /// `edge_extractor`: finds the edge in each image and puts it on the work plane.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct EdgeExtractorConfig {
     /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
@@ -98,7 +98,7 @@ impl Default for EdgeExtractorConfig {
 }
 
 /// `impedance_trajectory`: the desired trajectory from the newest edge observation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(default)]
 pub struct ImpedanceTrajectoryConfig {
     /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
@@ -115,7 +115,7 @@ pub struct ImpedanceTrajectoryConfig {
 }
 
 /// `joint_feedforward`'s `output` parameter: which ros2_control controller takes the commands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CommandOutput {
     /// `forward_command`: std_msgs/Float64MultiArray on /forward_position_controller/commands
@@ -128,7 +128,7 @@ pub enum CommandOutput {
 }
 
 /// `joint_feedforward`: eq. (1), one command per cycle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct JointFeedforwardConfig {
     /// Shared cell parameters: URDF, frames, joint limits, reference motion, start seed.
@@ -295,7 +295,14 @@ pub fn resolve(share: &Path, file: &str) -> PathBuf {
 
 /// What every node's parameter struct offers the node runtime (`crate::ros::node`).
 pub trait NodeConfig:
-    Serialize + serde::de::DeserializeOwned + Default + Clone + Send + Sync + 'static
+    Serialize
+    + serde::de::DeserializeOwned
+    + schemars::JsonSchema
+    + Default
+    + Clone
+    + Send
+    + Sync
+    + 'static
 {
     /// Checks every value against its range, in the node's context (files resolve against the
     /// share directory). The error names the parameter and what is allowed.

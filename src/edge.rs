@@ -87,7 +87,7 @@ pub enum EdgeError {
 }
 
 /// Parameters of the extractor (part of the `edge_extractor` node's parameters).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct EdgeParams {
     /// Least difference between table and sheet levels [fraction of full scale], (0, 1].
@@ -827,7 +827,7 @@ fn luma601(r: u8, g: u8, b: u8) -> u16 {
 }
 
 /// How sensed points turn into predicted edge positions.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictionParams {
     /// Neighbouring points further apart in `y` than this leave the stretch between them

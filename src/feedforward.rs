@@ -112,7 +112,7 @@ pub enum FeedforwardError {
 
 /// Learned gains: `gains[joint][i - 1]` is K_i of eq. (1) for that joint. Serialised as the
 /// `joint_feedforward` parameters `n_d` and `gains.<joint>`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FeedforwardGains {
     /// Preview horizon in cycles.

@@ -256,10 +256,20 @@ pub enum IkError {
 
 /// Acceleration limit of one joint, as `joint_limits.<joint>.max_acceleration` in the parameter
 /// files (the key ros2_control and MoveIt use). URDF has no acceleration limits.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields, default)]
 pub struct JointLimitParams {
-    /// [rad/s^2]
+    /// The joint's acceleration limit (URDF has none; ros2_control and MoveIt use this key)
+    /// [rad/s^2].
     pub max_acceleration: f64,
 }
 

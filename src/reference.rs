@@ -29,7 +29,7 @@ pub enum ReferenceError {
 }
 
 /// Parameters of the reference motion (`reference.*` in the parameter files).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReferenceParams {
     /// Tool centre point at the start of the first pass [m], base frame.

@@ -57,7 +57,7 @@ pub enum RenderError {
 }
 
 /// How the simulated camera renders (parameters of `sim_camera`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RenderParams {
     /// Grey level of the table, 0..=255.

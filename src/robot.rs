@@ -62,7 +62,7 @@ pub enum RobotError {
 
 /// Parameters of `sim_joint_state` that shape the simulated dynamics. Arrays are per joint in
 /// URDF order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimRobotParams {
     /// Cycle of the position interface [s] (0.012 for KUKA RSI, 0.004 in its fast mode).

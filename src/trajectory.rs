@@ -44,7 +44,7 @@ pub enum TrajectoryError {
 }
 
 /// Parameters of `impedance_trajectory` that shape the desired path.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct TrajectoryParams {
     /// method, E, D, M, n_i, n_d, cycle_time.

@@ -419,6 +419,25 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
         "Double values are: [0.2, 0.0, 0.0]",
         "a refused value changed the parameter"
     );
+    // Described from the doc comments of the node's parameter struct; read-only unless it can
+    // be set while the node runs.
+    let described = ros2.ok(&["param", "describe", "/impedance_trajectory", "n_i", "D"]);
+    for line in [
+        "Parameter name: n_i",
+        "Type: integer",
+        "Description: Horizon of the sensed path [cycles].",
+        "Additional constraints: taken at start-up (parameter files, -p); refused while the node runs",
+        "Parameter name: D",
+        "Type: double array",
+        "Description: Damping D [s].",
+        "Additional constraints: can be set while the node runs",
+    ] {
+        assert!(described.contains(line), "no '{line}' in:\n{described}");
+    }
+    // describe prints "Read only: true" for read-only parameters, nothing for the others.
+    let (n_i, d) = described.split_once("Parameter name: D").unwrap();
+    assert!(n_i.contains("Read only: true"), "{described}");
+    assert!(!d.contains("Read only"), "{described}");
     let tmp = tempfile::tempdir().unwrap();
     for (node, _, _) in GRAPH {
         let dump = ros2.ok(&["param", "dump", &format!("/{node}")]);

@@ -31,7 +31,7 @@ use crate::trajectory::{
 pub const INPUT_TIMEOUT: f64 = 0.5;
 
 /// Parameters of the supervision (`impedance_trajectory`'s parameters of the same names).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct SupervisionParams {
     /// The robot is no longer following when its tool is this far from the plan [m].

@@ -115,7 +115,7 @@ pub enum CommandError {
 }
 
 /// Parameters of the command stage (`joint_feedforward`'s parameters of the same names).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct CommandParams {
     /// Control cycle T0 [s].

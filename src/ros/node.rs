@@ -470,10 +470,33 @@ impl<C: NodeConfig> RosNode<C> {
         let mut options = NodeOptions::new()
             .enable_rosout(args.rosout_logs)
             .start_parameter_services(true);
+        let schema = parameters::Described::of::<C>();
         for (name, value) in parameters::flatten(&tree) {
-            options = options.declare_parameter(&name, value);
+            let read_only = !C::live(&name);
+            let description = ros2_client::ParameterDescription {
+                description: schema.description(&name).unwrap_or_default(),
+                additional_constraints: if read_only {
+                    "taken at start-up (parameter files, -p); refused while the node runs".into()
+                } else {
+                    "can be set while the node runs".into()
+                },
+                read_only,
+            };
+            options = options
+                .describe_parameter(&name, description)
+                .declare_parameter(&name, value);
         }
         options = options
+            .describe_parameter(
+                "use_sim_time",
+                ros2_client::ParameterDescription {
+                    description: "Take ROS time from /clock (rosgraph_msgs/msg/Clock) instead of \
+                                  the system clock."
+                        .into(),
+                    additional_constraints: "can be set while the node runs".into(),
+                    read_only: false,
+                },
+            )
             .parameter_validator(Box::new(validator))
             .parameter_set_action(Box::new(set_action));
 
@@ -820,6 +843,30 @@ impl<C: NodeConfig> RosNode<C> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `ros2 param describe` has something to say of every parameter of every node: the doc
+    /// comment of its field.
+    #[test]
+    fn every_parameter_of_every_node_is_described() {
+        fn check<C: NodeConfig>(node: &str, missing: &mut Vec<String>) {
+            let share = Path::new(env!("CARGO_MANIFEST_DIR"));
+            let config: C = crate::config::load_with(share, node, &[], &[]).unwrap();
+            let described = parameters::Described::of::<C>();
+            for (name, _) in parameters::flatten(&parameters::tree(&config).unwrap()) {
+                match described.description(&name) {
+                    Some(d) if d.len() > 10 => {}
+                    other => missing.push(format!("{node}: {name}: {other:?}")),
+                }
+            }
+        }
+        let mut missing = Vec::new();
+        check::<crate::config::SimJointStateConfig>("sim_joint_state", &mut missing);
+        check::<crate::config::SimCameraConfig>("sim_camera", &mut missing);
+        check::<crate::config::EdgeExtractorConfig>("edge_extractor", &mut missing);
+        check::<crate::config::ImpedanceTrajectoryConfig>("impedance_trajectory", &mut missing);
+        check::<crate::config::JointFeedforwardConfig>("joint_feedforward", &mut missing);
+        assert!(missing.is_empty(), "not described:\n{}", missing.join("\n"));
+    }
 
     #[test]
     fn a_file_given_again_is_read_only_where_it_comes_last() {

@@ -129,8 +129,115 @@ pub fn set(tree: &mut Value, name: &str, value: &ParameterValue) -> Result<(), S
     Err(format!("'{name}' is not a parameter of this node"))
 }
 
+/// What the parameters of a node's struct are, for `ros2 param describe`: the doc comments of
+/// its fields (through schemars' JSON schema of the struct, so flattened and nested structs and
+/// maps are followed as the dotted names go).
+pub struct Described {
+    root: serde_json::Value,
+}
+
+impl Described {
+    /// The descriptions of `C`'s fields.
+    pub fn of<C: schemars::JsonSchema>() -> Self {
+        let schema = schemars::schema_for!(C);
+        Described {
+            root: schema.as_value().clone(),
+        }
+    }
+
+    /// The description of the dotted parameter `name` (`edge.min_contrast`,
+    /// `gains.joint_a1`), on one line; None for a name the struct does not have or a field
+    /// without a doc comment. A map's entries take the map's description unless their own type
+    /// has one.
+    pub fn description(&self, name: &str) -> Option<String> {
+        let mut node = &self.root;
+        let mut said = None;
+        for part in name.split('.') {
+            let (field, of_map) = match self.property(node, part) {
+                Some(field) => (field, None),
+                None => (self.map_entry(node)?, said.take()),
+            };
+            said = self.text(field).or(of_map);
+            node = field;
+        }
+        said
+    }
+
+    /// `node`, or what its `$ref` points to.
+    fn resolve<'a>(&'a self, node: &'a serde_json::Value) -> &'a serde_json::Value {
+        match node.get("$ref").and_then(|r| r.as_str()) {
+            Some(r) => r
+                .strip_prefix('#')
+                .and_then(|path| self.root.pointer(path))
+                .unwrap_or(node),
+            None => node,
+        }
+    }
+
+    /// The schema of the field `name` of the struct `node` (its own properties, then those of
+    /// the schemas it combines, as flattened structs and enums appear).
+    fn property<'a>(
+        &'a self,
+        node: &'a serde_json::Value,
+        name: &str,
+    ) -> Option<&'a serde_json::Value> {
+        let node = self.resolve(node);
+        if let Some(p) = node.get("properties").and_then(|p| p.get(name)) {
+            return Some(p);
+        }
+        ["allOf", "anyOf", "oneOf"]
+            .iter()
+            .filter_map(|k| node.get(*k)?.as_array())
+            .flatten()
+            .find_map(|s| self.property(s, name))
+    }
+
+    /// The schema of an entry of the map `node`.
+    fn map_entry<'a>(&'a self, node: &'a serde_json::Value) -> Option<&'a serde_json::Value> {
+        self.resolve(node)
+            .get("additionalProperties")
+            .filter(|e| e.is_object())
+    }
+
+    /// The title and description of `field`, or of the type it refers to, on one line.
+    fn text(&self, field: &serde_json::Value) -> Option<String> {
+        let words = |s: &serde_json::Value| {
+            let text: Vec<&str> = ["title", "description"]
+                .iter()
+                .filter_map(|k| s.get(*k)?.as_str())
+                .collect();
+            (!text.is_empty()).then(|| {
+                text.join(" ")
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+        };
+        words(field).or_else(|| words(self.resolve(field)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn descriptions_follow_flattened_nested_and_map_fields() {
+        use crate::config::{ImpedanceTrajectoryConfig, JointFeedforwardConfig};
+        let d = Described::of::<ImpedanceTrajectoryConfig>();
+        let said = |d: &Described, name: &str| d.description(name).unwrap_or_default();
+        // A field of the struct, of a flattened one, of a nested one, of a map's entry.
+        assert_eq!(said(&d, "n_i"), "Horizon of the sensed path [cycles].");
+        assert_eq!(said(&d, "reference.speed"), "Cruise speed [m/s].");
+        assert!(said(&d, "prediction.max_gap").starts_with("Neighbouring points further"));
+        assert!(said(&d, "joint_limits.joint_a2.max_acceleration").ends_with("[rad/s^2]."));
+        // Doc comments over several lines come as one line.
+        assert!(!said(&d, "method").contains('\n'));
+        // A map's entries without a type of their own: the map's description.
+        let f = Described::of::<JointFeedforwardConfig>();
+        assert_eq!(said(&f, "gains.joint_a1"), "K_1..K_{n_d} per joint name.");
+        assert_eq!(d.description("no_such"), None);
+        assert_eq!(d.description("prediction.no_such"), None);
+    }
+
     use super::*;
     use serde::Deserialize;
     use std::collections::BTreeMap;
