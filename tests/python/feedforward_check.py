@@ -104,7 +104,7 @@ class Plan:
         return ff.command(q0, preview), q0
 
 
-def check(ff, ticks, commands, trajectories, tolerance=1e-6, sensitive=1e-4):
+def check(ff, ticks, commands, trajectories, tolerance=1e-6, sensitive=1e-4, measured=None):
     """Each command against eq. (1) on the trajectory the stage used for it.
 
     `ticks`: [stamp_ns] of the joint states sent, in order; `commands`: [(tick index, data)] of
@@ -121,7 +121,10 @@ def check(ff, ticks, commands, trajectories, tolerance=1e-6, sensitive=1e-4):
     the guard may have acted, on the plan of the tick or the one before, against the two commands
     before (ticks k - 1 and k - 2, both answered): then for that plan's eq. (1) the joints within
     the bound B_j must be passed unchanged (to `tolerance`) and those beyond it, at least one,
-    must keep the command's second difference within B_j. Anything else is a failure.
+    must keep the command's second difference within B_j. Before its first command the stage
+    takes the robot as holding the `measured` angles (the joint states sent, motionless): the
+    first command is guarded against [measured, measured], the second against [measured, first]
+    (`measured` None: those are failures too, their history unknown). Anything else is a failure.
     """
     plans = sorted((Plan(s, t, q, ff.stop_acceleration) for s, t, q in trajectories), key=lambda p: p.stamp_ns)
     stamps = np.array([p.stamp_ns for p in plans], dtype=np.int64)
@@ -165,8 +168,13 @@ def check(ff, ticks, commands, trajectories, tolerance=1e-6, sensitive=1e-4):
                 out["max_sensitive_error_rad"] = max(out["max_sensitive_error_rad"], err)
             by_tick[k] = c
             continue
+        earlier = sorted(j for j in by_tick if j < k)
         by_tick[k] = c
         history = [by_tick.get(k - 1), by_tick.get(k - 2)]
+        if measured is not None and not earlier:
+            history = [np.asarray(measured, dtype=float)] * 2
+        elif measured is not None and earlier == [k - 1]:
+            history = [by_tick[k - 1], np.asarray(measured, dtype=float)]
         if history[0] is None or history[1] is None:
             out["unmatched_without_history"] += 1
             out["failures"].append({"tick": k, "why": "no candidate agrees and the two commands "
