@@ -1,6 +1,6 @@
 """rclpy (ROS 2 Jazzy, Fast DDS) as the other side of the edge_servo nodes, for tests/nodes_rclpy.rs.
 
-Each subcommand does what a user would do with `ros2 topic pub/echo`, `ros2 param` or
+Each subcommand does what a user would do with `ros2 topic pub/echo` or
 `ros2 node list`, and prints one JSON object with what it saw. Run it with scripts/venv-python;
 ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE come from the environment.
 """
@@ -12,8 +12,6 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
-from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray
@@ -219,7 +217,8 @@ def feed(args):
         from feedforward_check import Feedforward, check
         ff = Feedforward(args.params, args.cycle_time, args.stop_fraction)
         paired = [(k, w[0]) for k, w in enumerate(windows) if len(w) == 1]
-        seen["eq1"] = check(ff, ticks, paired, trajectories)
+        # The joint states sent never move: what the stage takes as held before its first command.
+        seen["eq1"] = check(ff, ticks, paired, trajectories, measured=q)
         seen["eq1"]["ticks"] = len(ticks)
         seen["eq1"]["ticks_unanswered"] = sum(1 for w in windows if not w)
         seen["eq1"]["windows_with_several_commands"] = sum(1 for w in windows if len(w) > 1)
@@ -335,65 +334,6 @@ def clock(args):
     }
 
 
-def call(node, client, request, timeout=10.0):
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise RuntimeError(f"service {client.srv_name} not available")
-    future = client.call_async(request)
-    end = time.time() + timeout
-    while not future.done() and time.time() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    if not future.done():
-        raise RuntimeError(f"no answer from {client.srv_name}")
-    return future.result()
-
-
-def params(args):
-    """`ros2 param list/get/set` against one node: the names, values, and each set's outcome."""
-    node = rclpy.create_node("cell_params")
-    target = args.node
-    lister = node.create_client(ListParameters, f"{target}/list_parameters")
-    getter = node.create_client(GetParameters, f"{target}/get_parameters")
-    setter = node.create_client(SetParameters, f"{target}/set_parameters")
-    names = list(call(node, lister, ListParameters.Request()).result.names)
-    req = GetParameters.Request()
-    req.names = [n for n in names if n in ("D", "method", "n_i", "edge.min_contrast", "gains.joint_a1")]
-    values = {}
-    for n, v in zip(req.names, call(node, getter, req).values, strict=True):
-        values[n] = Parameter.from_parameter_msg(type("P", (), {"name": n, "value": v})()).value \
-            if False else _value(v)
-    sets = []
-    for item in args.set:
-        name, raw = item.split("=", 1)
-        value = json.loads(raw)
-        p = Parameter(name, value=value)
-        req = SetParameters.Request()
-        req.parameters = [p.to_parameter_msg()]
-        result = call(node, setter, req).results[0]
-        sets.append({"name": name, "successful": result.successful, "reason": result.reason})
-    after = {}
-    req = GetParameters.Request()
-    req.names = [s["name"] for s in sets]
-    if req.names:
-        for n, v in zip(req.names, call(node, getter, req).values, strict=True):
-            after[n] = _value(v)
-    node.destroy_node()
-    return {"names": names, "values": values, "sets": sets, "after": after}
-
-
-def _value(v):
-    from rcl_interfaces.msg import ParameterType as T
-    return {
-        T.PARAMETER_BOOL: lambda: v.bool_value,
-        T.PARAMETER_INTEGER: lambda: v.integer_value,
-        T.PARAMETER_DOUBLE: lambda: v.double_value,
-        T.PARAMETER_STRING: lambda: v.string_value,
-        T.PARAMETER_DOUBLE_ARRAY: lambda: list(v.double_array_value),
-        T.PARAMETER_INTEGER_ARRAY: lambda: list(v.integer_array_value),
-        T.PARAMETER_STRING_ARRAY: lambda: list(v.string_array_value),
-        T.PARAMETER_BOOL_ARRAY: lambda: list(v.bool_array_value),
-    }.get(v.type, lambda: None)()
-
-
 def main():
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -426,13 +366,10 @@ def main():
     p = sub.add_parser("clock")
     p.add_argument("--start", type=float, default=1000.0)
     p.add_argument("--seconds", type=float, default=4.0)
-    p = sub.add_parser("params")
-    p.add_argument("--node", required=True)
-    p.add_argument("--set", action="append", default=[])
     args = parser.parse_args()
     rclpy.init()
     try:
-        out = {"feed": feed, "watch": watch, "params": params, "clock": clock}[args.cmd](args)
+        out = {"feed": feed, "watch": watch, "clock": clock}[args.cmd](args)
     finally:
         rclpy.try_shutdown()
     print(json.dumps(out))
