@@ -419,6 +419,12 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
         "Double values are: [0.2, 0.0, 0.0]",
         "a refused value changed the parameter"
     );
+    assert_eq!(
+        ros2.ok(&["param", "get", "/impedance_trajectory", "n_i"])
+            .trim(),
+        "Integer value is: 25",
+        "a value refused at run time changed the parameter"
+    );
     // Described from the doc comments of the node's parameter struct; read-only unless it can
     // be set while the node runs.
     let described = ros2.ok(&["param", "describe", "/impedance_trajectory", "n_i", "D"]);
