@@ -238,7 +238,7 @@ impl ParameterDescriptor {
 
 /// What a node says of one parameter when described, beside its type
 /// ([`crate::NodeOptions::describe_parameter`]).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct ParameterDescription {
   /// What the parameter is, with its unit.
   pub description: String,
@@ -246,6 +246,9 @@ pub struct ParameterDescription {
   pub additional_constraints: String,
   /// Whether it keeps its start-up value.
   pub read_only: bool,
+  /// The inclusive range of an integer or double parameter (`from`, `to`); ignored for other
+  /// types.
+  pub range: Option<(f64, f64)>,
 }
 
 /// Optional Limits for a numeric [`Parameter`]
@@ -456,6 +459,19 @@ impl ParameterStore {
             d.description = given.description.clone();
             d.additional_constraints = given.additional_constraints.clone();
             d.read_only = given.read_only;
+            d.range = match (given.range, &d.param_type) {
+              (Some((from, to)), ParameterType::Integer) => NumericRange::IntegerRange {
+                from_value: from.ceil() as i64,
+                to_value: to.floor() as i64,
+                step: 0,
+              },
+              (Some((from, to)), ParameterType::Double) => NumericRange::FloatingPointRange {
+                from_value: from,
+                to_value: to,
+                step: 0.0,
+              },
+              _ => NumericRange::NotSpecified,
+            };
           }
           d
         }
@@ -733,12 +749,18 @@ mod tests {
       description: "horizon [cycles]".into(),
       additional_constraints: "at start-up only".into(),
       read_only: true,
+      range: Some((1.0, 200.0)),
     };
     let s = store(false).with_descriptions([("p".to_string(), described)].into());
     let d = s.describe(&["p".into(), "use_sim_time".into(), "q".into()]);
     assert_eq!(d[0].description, "horizon [cycles]");
     assert_eq!(d[0].additional_constraints, "at start-up only");
     assert!(d[0].read_only);
+    // p is an integer: an integer range.
+    assert!(matches!(
+      d[0].range,
+      super::NumericRange::IntegerRange { from_value: 1, to_value: 200, step: 0 }
+    ));
     // Not described: writable, the upstream text; unknown: unknown.
     assert!(!d[1].read_only);
     assert_eq!(d[2].description, "unknown parameter");
