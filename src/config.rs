@@ -49,8 +49,10 @@ pub struct SimCameraConfig {
     /// Layout of the sheets, relative to the package share directory unless absolute.
     pub layout: String,
     /// Time between image fields [s].
+    #[schemars(range(min = 0.001, max = 1.0))]
     pub period: f64,
     /// Time from the exposure to the image being published (readout and transfer) [s].
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub latency: f64,
     /// Calibration, published as sensor_msgs/CameraInfo.
     pub camera: CameraIntrinsics,
@@ -81,6 +83,7 @@ pub struct EdgeExtractorConfig {
     /// Height of the work plane in the base frame [m].
     pub plane_z: f64,
     /// Joint states kept to interpolate the pose at an exposure [s].
+    #[schemars(range(min = 0.05, max = 10.0))]
     pub joint_history: f64,
     /// How the edge is found in each image (`edge.min_contrast`, `edge.confirm`, ...).
     pub edge: EdgeParams,

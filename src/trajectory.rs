@@ -63,6 +63,7 @@ pub struct TrajectoryParams {
     pub stop_deceleration: f64,
     /// Time at rest at the start before the reference motion begins, so the feedforward's
     /// preview can start the robot in time [s].
+    #[schemars(range(min = 0.0, max = 60.0))]
     pub start_delay: f64,
     /// After a stop (the edge lost, or a re-synchronisation), resume along the reference as
     /// soon as an image shows the edge ahead again, accelerating at `stop_deceleration`.

@@ -444,6 +444,11 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
     let (n_i, d) = described.split_once("Parameter name: D").unwrap();
     assert!(n_i.contains("Read only: true"), "{described}");
     assert!(!d.contains("Read only"), "{described}");
+    // A closed range the node's validation keeps is shown as such.
+    let period = ros2.ok(&["param", "describe", "/sim_camera", "period"]);
+    for line in ["Type: double", "Min value: 0.001", "Max value: 1.0"] {
+        assert!(period.contains(line), "no '{line}' in:\n{period}");
+    }
     let tmp = tempfile::tempdir().unwrap();
     for (node, _, _) in GRAPH {
         let dump = ros2.ok(&["param", "dump", &format!("/{node}")]);

@@ -39,6 +39,7 @@ pub struct SupervisionParams {
     /// At rest: every joint slower than this [rad/s] ...
     pub rest_velocity: f64,
     /// ... for this many cycles in a row.
+    #[schemars(range(min = 1, max = 1000))]
     pub rest_cycles: u32,
 }
 

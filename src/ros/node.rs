@@ -481,6 +481,7 @@ impl<C: NodeConfig> RosNode<C> {
                     "can be set while the node runs".into()
                 },
                 read_only,
+                range: schema.range(&name),
             };
             options = options
                 .describe_parameter(&name, description)
@@ -495,6 +496,7 @@ impl<C: NodeConfig> RosNode<C> {
                         .into(),
                     additional_constraints: "can be set while the node runs".into(),
                     read_only: false,
+                    range: None,
                 },
             )
             .parameter_validator(Box::new(validator))

@@ -163,6 +163,21 @@ impl Described {
         said
     }
 
+    /// The inclusive range of the dotted parameter `name` (`#[schemars(range(min, max))]` on
+    /// its field, both bounds given): what `ros2 param describe` shows as Min and Max value.
+    /// The test `ranges_are_those_validate_keeps` holds each to the node's own validation.
+    pub fn range(&self, name: &str) -> Option<(f64, f64)> {
+        let mut node = &self.root;
+        for part in name.split('.') {
+            node = match self.property(node, part) {
+                Some(field) => field,
+                None => self.map_entry(node)?,
+            };
+        }
+        let bound = |k: &str| node.get(k).or_else(|| self.resolve(node).get(k))?.as_f64();
+        Some((bound("minimum")?, bound("maximum")?))
+    }
+
     /// `node`, or what its `$ref` points to.
     fn resolve<'a>(&'a self, node: &'a serde_json::Value) -> &'a serde_json::Value {
         match node.get("$ref").and_then(|r| r.as_str()) {
@@ -219,6 +234,68 @@ impl Described {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::config::NodeConfig;
+
+    /// Every range `ros2 param describe` shows is the one the node's validation keeps: both
+    /// bounds are accepted, a step beyond either is refused.
+    #[test]
+    fn ranges_are_those_validate_keeps() {
+        fn check<C: NodeConfig>(node: &str, ranged: &mut Vec<String>) {
+            let share = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+            let config: C = crate::config::load_with(share, node, &[], &[]).unwrap();
+            let tree = tree(&config).unwrap();
+            let described = Described::of::<C>();
+            let accepts = |name: &str, value: ParameterValue| {
+                let mut t = tree.clone();
+                set(&mut t, name, &value)
+                    .and_then(|()| decode::<C>(&t))
+                    .and_then(|c| c.validate(share))
+                    .is_ok()
+            };
+            for (name, value) in flatten(&tree) {
+                let Some((lo, hi)) = described.range(&name) else {
+                    continue;
+                };
+                ranged.push(format!("{node}: {name}"));
+                let at = |v: f64| match value {
+                    ParameterValue::Integer(_) => ParameterValue::Integer(v as i64),
+                    _ => ParameterValue::Double(v),
+                };
+                let step = match value {
+                    ParameterValue::Integer(_) => 1.0,
+                    _ => (hi - lo) * 1e-6,
+                };
+                assert!(accepts(&name, at(lo)), "{node}: {name} = {lo} refused");
+                assert!(accepts(&name, at(hi)), "{node}: {name} = {hi} refused");
+                assert!(
+                    !accepts(&name, at(lo - step)),
+                    "{node}: {name} below {lo} taken"
+                );
+                assert!(
+                    !accepts(&name, at(hi + step)),
+                    "{node}: {name} above {hi} taken"
+                );
+            }
+        }
+        let mut ranged = Vec::new();
+        check::<crate::config::SimJointStateConfig>("sim_joint_state", &mut ranged);
+        check::<crate::config::SimCameraConfig>("sim_camera", &mut ranged);
+        check::<crate::config::EdgeExtractorConfig>("edge_extractor", &mut ranged);
+        check::<crate::config::ImpedanceTrajectoryConfig>("impedance_trajectory", &mut ranged);
+        check::<crate::config::JointFeedforwardConfig>("joint_feedforward", &mut ranged);
+        assert_eq!(
+            ranged,
+            [
+                "sim_camera: period",
+                "sim_camera: latency",
+                "edge_extractor: joint_history",
+                "impedance_trajectory: start_delay",
+                "impedance_trajectory: rest_cycles",
+            ]
+        );
+    }
+
     #[test]
     fn descriptions_follow_flattened_nested_and_map_fields() {
         use crate::config::{ImpedanceTrajectoryConfig, JointFeedforwardConfig};
@@ -238,7 +315,6 @@ mod tests {
         assert_eq!(d.description("prediction.no_such"), None);
     }
 
-    use super::*;
     use serde::Deserialize;
     use std::collections::BTreeMap;
 
