@@ -343,6 +343,41 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
         "/edge_servo/desired_trajectory",
     ]));
     assert_eq!(trajectory[0]["points"].as_sequence().unwrap().len(), 16);
+    // The other topics the nodes publish, each as it is documented (/rosout is checked by
+    // the log lines launch shows; /clock has no publisher without publish_clock).
+    let len = |v: &Value| v.as_sequence().map_or(0, Vec::len);
+    let checks: [(&str, &dyn Fn(&Value) -> bool); 6] = [
+        ("/joint_states", &|m| {
+            len(&m["name"]) == 6 && len(&m["position"]) == 6 && len(&m["velocity"]) == 6
+        }),
+        ("/camera/camera_info", &|m| {
+            m["width"] == 640 && m["height"] == 480 && len(&m["k"]) == 9
+        }),
+        ("/edge_servo/sensed_path", &|m| {
+            m["header"]["frame_id"] == "base_link" && len(&m["poses"]) > 1
+        }),
+        ("/edge_servo/desired_path", &|m| {
+            m["header"]["frame_id"] == "base_link" && len(&m["poses"]) > 1
+        }),
+        ("/forward_position_controller/commands", &|m| {
+            len(&m["data"]) == 6
+        }),
+        ("/diagnostics", &|m| {
+            m["status"][0]["hardware_id"] == "edge_servo" && len(&m["status"][0]["values"]) > 1
+        }),
+    ];
+    for (topic, fits) in checks {
+        let message = documents(&ros2.ok(&[
+            "topic",
+            "echo",
+            "--once",
+            "--full-length",
+            "--timeout",
+            "20",
+            topic,
+        ]));
+        assert!(fits(&message[0]), "{topic}: {:?}", message[0]);
+    }
 
     // ros2 service list -t / type / call
     let services = ros2.ok(&["service", "list", "-t"]);
