@@ -63,6 +63,14 @@ impl Ros2 {
         stdout
     }
 
+    /// `ros2 topic echo --once --timeout 20 <flags> topic`: the message it printed.
+    fn echo_once(&self, topic: &str, flags: &[&str]) -> Value {
+        let mut args = vec!["topic", "echo", "--once", "--timeout", "20"];
+        args.extend_from_slice(flags);
+        args.push(topic);
+        documents(&self.ok(&args)).remove(0)
+    }
+
     /// `ros2 args...` until `done` holds for its stdout (the graph needs a moment to settle), 30 s
     /// at most; that stdout.
     fn until(&self, args: &[&str], done: impl Fn(&str) -> bool) -> String {
@@ -297,16 +305,7 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
         eprintln!("ros2 topic hz {topic}: {rate:.1} Hz");
         assert!((rate - cycle).abs() < 0.1 * cycle, "{topic}: {rate} Hz");
     }
-    let edge = documents(&ros2.ok(&[
-        "topic",
-        "echo",
-        "--once",
-        "--full-length",
-        "--timeout",
-        "20",
-        "/edge_servo/edge",
-    ]));
-    let edge = &edge[0];
+    let edge = &ros2.echo_once("/edge_servo/edge", &["--full-length"]);
     assert_eq!(
         edge["header"]["frame_id"], "camera_optical_frame",
         "{edge:?}"
@@ -316,67 +315,44 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
     assert!(points.len() > 100, "{edge:?}");
     assert_eq!(edge["pixel_u"].as_sequence().unwrap().len(), points.len());
     // Images reach rclpy with the README's Fast DDS profile (scripts/ros-env.sh sets it).
-    let image = documents(&ros2.ok(&[
-        "topic",
-        "echo",
-        "--once",
-        "--no-arr",
-        "--timeout",
-        "20",
-        "/camera/image_raw",
-    ]));
+    let image = ros2.echo_once("/camera/image_raw", &["--no-arr"]);
     assert_eq!(
-        (
-            &image[0]["width"],
-            &image[0]["height"],
-            &image[0]["encoding"]
-        ),
+        (&image["width"], &image["height"], &image["encoding"]),
         (&Value::from(640), &Value::from(480), &Value::from("mono8")),
         "{image:?}"
     );
-    let trajectory = documents(&ros2.ok(&[
-        "topic",
-        "echo",
-        "--once",
-        "--timeout",
-        "20",
-        "/edge_servo/desired_trajectory",
-    ]));
-    assert_eq!(trajectory[0]["points"].as_sequence().unwrap().len(), 16);
+    let trajectory = ros2.echo_once("/edge_servo/desired_trajectory", &[]);
+    assert_eq!(trajectory["points"].as_sequence().unwrap().len(), 16);
     // The other topics the nodes publish, each as it is documented (/rosout is checked by
     // the log lines launch shows; /clock has no publisher without publish_clock).
-    let len = |v: &Value| v.as_sequence().map_or(0, Vec::len);
-    let checks: [(&str, &dyn Fn(&Value) -> bool); 6] = [
-        ("/joint_states", &|m| {
+    fn len(v: &Value) -> usize {
+        v.as_sequence().map_or(0, Vec::len)
+    }
+    /// Whether a message is as documented.
+    type Fits = fn(&Value) -> bool;
+    let checks: [(&str, Fits); 6] = [
+        ("/joint_states", |m| {
             len(&m["name"]) == 6 && len(&m["position"]) == 6 && len(&m["velocity"]) == 6
         }),
-        ("/camera/camera_info", &|m| {
+        ("/camera/camera_info", |m| {
             m["width"] == 640 && m["height"] == 480 && len(&m["k"]) == 9
         }),
-        ("/edge_servo/sensed_path", &|m| {
+        ("/edge_servo/sensed_path", |m| {
             m["header"]["frame_id"] == "base_link" && len(&m["poses"]) > 1
         }),
-        ("/edge_servo/desired_path", &|m| {
+        ("/edge_servo/desired_path", |m| {
             m["header"]["frame_id"] == "base_link" && len(&m["poses"]) > 1
         }),
-        ("/forward_position_controller/commands", &|m| {
+        ("/forward_position_controller/commands", |m| {
             len(&m["data"]) == 6
         }),
-        ("/diagnostics", &|m| {
+        ("/diagnostics", |m| {
             m["status"][0]["hardware_id"] == "edge_servo" && len(&m["status"][0]["values"]) > 1
         }),
     ];
     for (topic, fits) in checks {
-        let message = documents(&ros2.ok(&[
-            "topic",
-            "echo",
-            "--once",
-            "--full-length",
-            "--timeout",
-            "20",
-            topic,
-        ]));
-        assert!(fits(&message[0]), "{topic}: {:?}", message[0]);
+        let message = ros2.echo_once(topic, &["--full-length"]);
+        assert!(fits(&message), "{topic}: {message:?}");
     }
 
     // ros2 service list -t / type / call
