@@ -63,9 +63,10 @@ impl Ros2 {
         stdout
     }
 
-    /// `ros2 topic echo --once --timeout 20 <flags> topic`: the message it printed.
-    fn echo_once(&self, topic: &str, flags: &[&str]) -> Value {
-        let mut args = vec!["topic", "echo", "--once", "--timeout", "20"];
+    /// `ros2 topic echo --once --timeout <seconds> <flags> topic`: the message it printed.
+    fn echo_once(&self, topic: &str, seconds: u32, flags: &[&str]) -> Value {
+        let seconds = seconds.to_string();
+        let mut args = vec!["topic", "echo", "--once", "--timeout", &seconds];
         args.extend_from_slice(flags);
         args.push(topic);
         documents(&self.ok(&args)).remove(0)
@@ -305,7 +306,7 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
         eprintln!("ros2 topic hz {topic}: {rate:.1} Hz");
         assert!((rate - cycle).abs() < 0.1 * cycle, "{topic}: {rate} Hz");
     }
-    let edge = &ros2.echo_once("/edge_servo/edge", &["--full-length"]);
+    let edge = &ros2.echo_once("/edge_servo/edge", 20, &["--full-length"]);
     assert_eq!(
         edge["header"]["frame_id"], "camera_optical_frame",
         "{edge:?}"
@@ -315,13 +316,13 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
     assert!(points.len() > 100, "{edge:?}");
     assert_eq!(edge["pixel_u"].as_sequence().unwrap().len(), points.len());
     // Images reach rclpy with the README's Fast DDS profile (scripts/ros-env.sh sets it).
-    let image = ros2.echo_once("/camera/image_raw", &["--no-arr"]);
+    let image = ros2.echo_once("/camera/image_raw", 20, &["--no-arr"]);
     assert_eq!(
         (&image["width"], &image["height"], &image["encoding"]),
         (&Value::from(640), &Value::from(480), &Value::from("mono8")),
         "{image:?}"
     );
-    let trajectory = ros2.echo_once("/edge_servo/desired_trajectory", &[]);
+    let trajectory = ros2.echo_once("/edge_servo/desired_trajectory", 20, &[]);
     assert_eq!(trajectory["points"].as_sequence().unwrap().len(), 16);
     // The other topics the nodes publish, each as it is documented (/rosout is checked by
     // the log lines launch shows; /clock has no publisher without publish_clock).
@@ -351,7 +352,7 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
         }),
     ];
     for (topic, fits) in checks {
-        let message = ros2.echo_once(topic, &["--full-length"]);
+        let message = ros2.echo_once(topic, 20, &["--full-length"]);
         assert!(fits(&message), "{topic}: {message:?}");
     }
 
@@ -767,18 +768,7 @@ fn ros2_run_takes_remaps_parameters_files_and_log_levels() {
 /// The newest status `node` published on `/diagnostics`, from `ros2 topic echo`: its values.
 fn diagnostics_of(ros2: &Ros2, node: &str) -> std::collections::BTreeMap<String, String> {
     let filter = format!("m.status[0].name == '{node}'");
-    let out = ros2.ok(&[
-        "topic",
-        "echo",
-        "--once",
-        "--full-length",
-        "--timeout",
-        "10",
-        "--filter",
-        &filter,
-        "/diagnostics",
-    ]);
-    let doc = &documents(&out)[0];
+    let doc = ros2.echo_once("/diagnostics", 10, &["--full-length", "--filter", &filter]);
     doc["status"][0]["values"]
         .as_sequence()
         .unwrap()
@@ -840,21 +830,14 @@ fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
         ])
         .stdout(std::process::Stdio::null()),
     );
-    let edge = ros2.ok(&[
-        "topic",
-        "echo",
-        "--once",
-        "--full-length",
-        "--timeout",
-        "30",
-        // The first images come before the camera has a joint state history to stamp them
-        // with a pose: the extractor reports those invalid.
-        "--filter",
-        "m.valid",
+    // The first images come before the camera has a joint state history to stamp them with a
+    // pose: the extractor reports those invalid.
+    let mut observation = ros2.echo_once(
         "/edge_servo/edge",
-    ]);
-    let mut observation = documents(&edge).remove(0);
-    assert_eq!(observation["valid"], true, "{edge}");
+        30,
+        &["--full-length", "--filter", "m.valid"],
+    );
+    assert_eq!(observation["valid"], true, "{observation:?}");
     assert!(observation["points"].as_sequence().unwrap().len() > 100);
     assert_eq!(extractor.stop(), Some(0), "{}", extractor.log());
 
@@ -877,16 +860,9 @@ fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
         .stdin(stdin)
         .stdout(std::process::Stdio::null()),
     );
-    let planned = documents(&ros2.ok(&[
-        "topic",
-        "echo",
-        "--once",
-        "--timeout",
-        "30",
-        "/edge_servo/desired_trajectory",
-    ]));
-    assert_eq!(planned[0]["points"].as_sequence().unwrap().len(), 16);
-    assert_eq!(planned[0]["joint_names"].as_sequence().unwrap().len(), 6);
+    let planned = ros2.echo_once("/edge_servo/desired_trajectory", 30, &[]);
+    assert_eq!(planned["points"].as_sequence().unwrap().len(), 16);
+    assert_eq!(planned["joint_names"].as_sequence().unwrap().len(), 6);
     let before = diagnostics_of(&ros2, "impedance_trajectory");
     assert!(counted(&before, "observations") > 0, "{before:?}");
 
