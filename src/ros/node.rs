@@ -846,30 +846,6 @@ impl<C: NodeConfig> RosNode<C> {
 mod tests {
     use super::*;
 
-    /// `ros2 param describe` has something to say of every parameter of every node: the doc
-    /// comment of its field.
-    #[test]
-    fn every_parameter_of_every_node_is_described() {
-        fn check<C: NodeConfig>(node: &str, missing: &mut Vec<String>) {
-            let share = Path::new(env!("CARGO_MANIFEST_DIR"));
-            let config: C = crate::config::load_with(share, node, &[], &[]).unwrap();
-            let described = parameters::Described::of::<C>();
-            for (name, _) in parameters::flatten(&parameters::tree(&config).unwrap()) {
-                match described.description(&name) {
-                    Some(d) if d.len() > 10 => {}
-                    other => missing.push(format!("{node}: {name}: {other:?}")),
-                }
-            }
-        }
-        let mut missing = Vec::new();
-        check::<crate::config::SimJointStateConfig>("sim_joint_state", &mut missing);
-        check::<crate::config::SimCameraConfig>("sim_camera", &mut missing);
-        check::<crate::config::EdgeExtractorConfig>("edge_extractor", &mut missing);
-        check::<crate::config::ImpedanceTrajectoryConfig>("impedance_trajectory", &mut missing);
-        check::<crate::config::JointFeedforwardConfig>("joint_feedforward", &mut missing);
-        assert!(missing.is_empty(), "not described:\n{}", missing.join("\n"));
-    }
-
     #[test]
     fn a_file_given_again_is_read_only_where_it_comes_last() {
         let dir = tempfile::tempdir().unwrap();

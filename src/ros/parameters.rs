@@ -150,15 +150,10 @@ impl Described {
     /// without a doc comment. A map's entries take the map's description unless their own type
     /// has one.
     pub fn description(&self, name: &str) -> Option<String> {
-        let mut node = &self.root;
         let mut said = None;
-        for part in name.split('.') {
-            let (field, of_map) = match self.property(node, part) {
-                Some(field) => (field, None),
-                None => (self.map_entry(node)?, said.take()),
-            };
-            said = self.text(field).or(of_map);
-            node = field;
+        for (field, of_map) in self.fields(name)? {
+            let inherited = if of_map { said.take() } else { None };
+            said = self.text(field).or(inherited);
         }
         said
     }
@@ -167,15 +162,25 @@ impl Described {
     /// its field, both bounds given): what `ros2 param describe` shows as Min and Max value.
     /// The test `ranges_are_those_validate_keeps` holds each to the node's own validation.
     pub fn range(&self, name: &str) -> Option<(f64, f64)> {
-        let mut node = &self.root;
-        for part in name.split('.') {
-            node = match self.property(node, part) {
-                Some(field) => field,
-                None => self.map_entry(node)?,
-            };
-        }
+        let &(node, _) = self.fields(name)?.last()?;
         let bound = |k: &str| node.get(k).or_else(|| self.resolve(node).get(k))?.as_f64();
         Some((bound("minimum")?, bound("maximum")?))
+    }
+
+    /// The schemas of the fields the dotted `name` goes through, outermost first, each with
+    /// whether it is a map's entry; None for a name the struct does not have.
+    fn fields(&self, name: &str) -> Option<Vec<(&serde_json::Value, bool)>> {
+        let mut node = &self.root;
+        let mut fields = Vec::new();
+        for part in name.split('.') {
+            let step = match self.property(node, part) {
+                Some(field) => (field, false),
+                None => (self.map_entry(node)?, true),
+            };
+            node = step.0;
+            fields.push(step);
+        }
+        Some(fields)
     }
 
     /// `node`, or what its `$ref` points to.
@@ -237,14 +242,52 @@ mod tests {
     use super::*;
     use crate::config::NodeConfig;
 
+    /// `$check::<Config>("node", $out)` for each of the five nodes.
+    macro_rules! each_node {
+        ($check:ident, $out:expr) => {
+            $check::<crate::config::SimJointStateConfig>("sim_joint_state", $out);
+            $check::<crate::config::SimCameraConfig>("sim_camera", $out);
+            $check::<crate::config::EdgeExtractorConfig>("edge_extractor", $out);
+            $check::<crate::config::ImpedanceTrajectoryConfig>("impedance_trajectory", $out);
+            $check::<crate::config::JointFeedforwardConfig>("joint_feedforward", $out);
+        };
+    }
+
+    /// The package's share directory: the source tree.
+    fn share() -> &'static std::path::Path {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+    }
+
+    /// `node`'s parameters as the package's files give them.
+    fn defaults<C: NodeConfig>(node: &str) -> C {
+        crate::config::load_with(share(), node, &[], &[]).unwrap()
+    }
+
+    /// `ros2 param describe` has something to say of every parameter of every node: the doc
+    /// comment of its field.
+    #[test]
+    fn every_parameter_of_every_node_is_described() {
+        fn check<C: NodeConfig>(node: &str, missing: &mut Vec<String>) {
+            let described = Described::of::<C>();
+            for (name, _) in flatten(&tree(&defaults::<C>(node)).unwrap()) {
+                match described.description(&name) {
+                    Some(d) if d.len() > 10 => {}
+                    other => missing.push(format!("{node}: {name}: {other:?}")),
+                }
+            }
+        }
+        let mut missing = Vec::new();
+        each_node!(check, &mut missing);
+        assert!(missing.is_empty(), "not described:\n{}", missing.join("\n"));
+    }
+
     /// Every range `ros2 param describe` shows is the one the node's validation keeps: both
     /// bounds are accepted, a step beyond either is refused.
     #[test]
     fn ranges_are_those_validate_keeps() {
         fn check<C: NodeConfig>(node: &str, ranged: &mut Vec<String>) {
-            let share = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-            let config: C = crate::config::load_with(share, node, &[], &[]).unwrap();
-            let tree = tree(&config).unwrap();
+            let share = share();
+            let tree = tree(&defaults::<C>(node)).unwrap();
             let described = Described::of::<C>();
             let accepts = |name: &str, value: ParameterValue| {
                 let mut t = tree.clone();
@@ -279,11 +322,7 @@ mod tests {
             }
         }
         let mut ranged = Vec::new();
-        check::<crate::config::SimJointStateConfig>("sim_joint_state", &mut ranged);
-        check::<crate::config::SimCameraConfig>("sim_camera", &mut ranged);
-        check::<crate::config::EdgeExtractorConfig>("edge_extractor", &mut ranged);
-        check::<crate::config::ImpedanceTrajectoryConfig>("impedance_trajectory", &mut ranged);
-        check::<crate::config::JointFeedforwardConfig>("joint_feedforward", &mut ranged);
+        each_node!(check, &mut ranged);
         assert_eq!(
             ranged,
             [
