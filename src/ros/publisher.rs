@@ -60,11 +60,6 @@ impl<M: Serialize> Publisher<M> {
             }
         }
     }
-
-    /// Messages refused since the start.
-    pub fn unpublished(&self) -> u64 {
-        self.unpublished.count.load(Ordering::Relaxed)
-    }
 }
 
 /// The refusals of a node's publishers since the last report: (topic, new refusals, last
