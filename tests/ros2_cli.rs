@@ -866,46 +866,52 @@ fn ros2_topic_pub_drives_the_nodes_and_bad_input_is_counted() {
     let before = diagnostics_of(&ros2, "impedance_trajectory");
     assert!(counted(&before, "observations") > 0, "{before:?}");
 
-    // Bad input, the same way.
-    let camera_before = counted(&diagnostics_of(&ros2, "sim_camera"), "joint_states_dropped");
-    // (topic, type, message, subscribers to wait for: sim_camera and impedance_trajectory
-    // read joint states, impedance_trajectory edges)
-    for (topic, kind, values, readers) in [
+    // Bad input, the same way: published until each reader counts it (15 s at most). A
+    // `--times 3` publisher can be gone before a reader has discovered it: its samples are then
+    // lost to that reader (sim_camera once counted none), whatever -w and --keep-alive say.
+    // (topic, type, message, the (node, counter) that must grow)
+    for (topic, kind, values, counters) in [
         (
             "/joint_states",
             "sensor_msgs/msg/JointState",
-            "{header: {stamp: now}, name: [joint_a1], position: [.nan]}".to_owned(),
-            "2",
+            "{header: {stamp: now}, name: [joint_a1], position: [.nan]}",
+            vec![
+                ("impedance_trajectory", "joint_states_dropped"),
+                ("sim_camera", "joint_states_dropped"),
+            ],
         ),
         (
             "/edge_servo/edge",
             "edge_servo/msg/EdgeObservation",
             "{header: {stamp: now}, valid: true, points: [{x: .nan, y: 0.0, z: 0.0}], \
-             pixel_u: [1.0], pixel_v: [1.0]}"
-                .to_owned(),
-            "1",
+             pixel_u: [1.0], pixel_v: [1.0]}",
+            vec![("impedance_trajectory", "observations_invalid")],
         ),
     ] {
-        ros2.ok(&[
-            "topic", "pub", "--times", "3", "-r", "10", "-w", readers, topic, kind, &values,
-        ]);
+        let start: Vec<u64> = counters
+            .iter()
+            .map(|(node, key)| counted(&diagnostics_of(&ros2, node), key))
+            .collect();
+        let mut bad = Running::spawn(
+            ros2.command(&["topic", "pub", "-r", "10", topic, kind, values])
+                .stdout(std::process::Stdio::null()),
+        );
+        let deadline = Instant::now() + Duration::from_secs(15);
+        for ((node, key), start) in counters.iter().zip(start) {
+            loop {
+                let now = counted(&diagnostics_of(&ros2, node), key);
+                if now > start {
+                    break;
+                }
+                assert!(
+                    Instant::now() < deadline,
+                    "{node} did not count {key} ({start} -> {now}) for {topic}"
+                );
+                std::thread::sleep(Duration::from_millis(500));
+            }
+        }
+        bad.stop();
     }
-    std::thread::sleep(Duration::from_millis(1500));
-    let after = diagnostics_of(&ros2, "impedance_trajectory");
-    assert!(
-        counted(&after, "joint_states_dropped") > counted(&before, "joint_states_dropped"),
-        "{before:?}\n{after:?}"
-    );
-    assert!(
-        counted(&after, "observations_invalid") > counted(&before, "observations_invalid"),
-        "{before:?}\n{after:?}"
-    );
-    let camera_after = counted(&diagnostics_of(&ros2, "sim_camera"), "joint_states_dropped");
-    assert!(
-        camera_after > camera_before,
-        "{camera_before} -> {camera_after}"
-    );
-
     // Nobody died of it.
     for job in [&mut camera, &mut trajectory] {
         assert!(job.alive(), "{} exited:\n{}", job.name, job.log());
