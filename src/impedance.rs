@@ -51,6 +51,10 @@ pub enum Method {
     Impedance,
     /// Section 3.2: eqs. (8) to (10) in the least squares sense.
     Modified,
+    /// Not the paper's: the peer it is compared with, Ruckig (time-optimal and jerk-limited,
+    /// per axis) towards the sensed edge of the current step, without the preview
+    /// ([`crate::ruckig_tracking`]). D and M are not used. Needs the `ruckig` feature.
+    Ruckig,
 }
 
 impl Method {
@@ -60,6 +64,7 @@ impl Method {
             Method::Explicit => "explicit",
             Method::Impedance => "impedance",
             Method::Modified => "modified",
+            Method::Ruckig => "ruckig",
         }
     }
 }
@@ -71,6 +76,7 @@ impl std::str::FromStr for Method {
             "explicit" => Ok(Method::Explicit),
             "impedance" => Ok(Method::Impedance),
             "modified" => Ok(Method::Modified),
+            "ruckig" => Ok(Method::Ruckig),
             other => Err(ImpedanceError::UnknownMethod {
                 method: other.into(),
             }),
@@ -87,12 +93,15 @@ impl std::fmt::Display for Method {
 /// Invalid filter parameters, with the reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ImpedanceError {
-    /// The method string is not `explicit`, `impedance` or `modified`.
-    #[error("method '{method}' is not one of explicit, impedance, modified")]
+    /// The method string is not `explicit`, `impedance`, `modified` or `ruckig`.
+    #[error("method '{method}' is not one of explicit, impedance, modified, ruckig")]
     UnknownMethod {
         /// The rejected string.
         method: String,
     },
+    /// Method `ruckig` in a build without the `ruckig` feature.
+    #[error("method 'ruckig' is not in this build (cargo feature `ruckig`)")]
+    RuckigNotBuilt,
     /// E, D or M of one axis is not finite or outside its allowed range.
     #[error("{name}[{axis}] = {value} must be {expected}")]
     Range {
@@ -138,7 +147,8 @@ pub enum ImpedanceError {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ImpedanceParams {
-    /// How the sensed path becomes the desired one: `explicit`, `impedance` or `modified`.
+    /// How the sensed path becomes the desired one: `explicit`, `impedance`, `modified`, or
+    /// `ruckig` (the peer, for comparison).
     /// An axis with D = M = 0 passes u / E through whatever the method.
     pub method: Method,
     /// Stiffness weight E (dimensionless; 1 in the paper).
@@ -176,6 +186,9 @@ impl Default for ImpedanceParams {
 impl ImpedanceParams {
     /// Checks every value; the error names the parameter, the axis and the allowed range.
     pub fn validate(&self) -> Result<(), ImpedanceError> {
+        if self.method == Method::Ruckig && !cfg!(feature = "ruckig") {
+            return Err(ImpedanceError::RuckigNotBuilt);
+        }
         if !(self.cycle_time.is_finite() && self.cycle_time > 0.0 && self.cycle_time <= 0.1) {
             return Err(ImpedanceError::CycleTime(self.cycle_time));
         }
@@ -242,7 +255,8 @@ impl ImpedanceFilter {
             let (e, d, m) = (params.e[axis], params.d[axis], params.m[axis]);
             let full = match params.method {
                 _ if d == 0.0 && m == 0.0 => explicit(params.n_i, e),
-                Method::Explicit => explicit(params.n_i, 1.0),
+                // Ruckig replaces the filter (the trajectory generator calls it instead).
+                Method::Explicit | Method::Ruckig => explicit(params.n_i, 1.0),
                 Method::Impedance => impedance(params.n_i, e, d, m, params.cycle_time),
                 Method::Modified => modified(params.n_i, e, d, m, params.cycle_time),
             };

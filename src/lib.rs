@@ -22,8 +22,9 @@
 //! - **tools**: [`tools`], record, play, launch, the simulation's bag and timing traces, as the
 //!   `edge_servo` command line uses them; [`plot`], the figures.
 //!
-//! Features: `ros` (DDS, the wire messages, bags, the nodes' runtime and the tools) and `cli`
-//! (the command line's arguments, progress bars and plots), both on by default. Without them
+//! Features: `ros` (DDS, the wire messages, bags, the nodes' runtime and the tools), `cli`
+//! (the command line's arguments, progress bars and plots) and `ruckig` (the peer the filter is
+//! compared with, [`ruckig_tracking`]; a C++20 compiler at build time), all on by default. Without them
 //! (`default-features = false`) the crate is the pure cores, nodes and simulation; `ros` keeps
 //! only [`ros::topics`]' names.
 
@@ -49,6 +50,8 @@ pub mod reference;
 pub mod render;
 pub mod robot;
 pub mod ros;
+#[cfg(feature = "ruckig")]
+pub mod ruckig_tracking;
 pub mod sim;
 pub mod sweep;
 #[cfg(feature = "ros")]

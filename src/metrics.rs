@@ -83,6 +83,14 @@ pub struct Metrics {
     pub sim_duration_s: f64,
     /// Wall-clock time of the run [s]; [`compute`] leaves it 0 for the caller to fill in.
     pub wall_s: f64,
+    /// Wall-clock time of one planning cycle of the trajectory node (the sensed path, the
+    /// smoothing, the guard and IK of the preview), median and 99th percentile over the run
+    /// [µs]; measured, so like `wall_s` it differs between runs. 0 where not measured.
+    #[serde(default)]
+    pub planning_us_median: f64,
+    /// See `planning_us_median`.
+    #[serde(default)]
+    pub planning_us_p99: f64,
 }
 
 impl Metrics {
@@ -217,6 +225,8 @@ pub fn compute(
         evaluated_cycles: dd.len(),
         sim_duration_s: trace.last().map(|s| s.t).unwrap_or(0.0) + t0,
         wall_s: 0.0,
+        planning_us_median: 0.0,
+        planning_us_p99: 0.0,
     }
 }
 

@@ -221,7 +221,10 @@ pub fn tradeoff(
             (
                 m.peak_cartesian_accel_desired_x_mps2,
                 m.mean_edge_distance_actual_m * 1e3,
-                format!("{} D={} M={}", m.method, m.d, m.m),
+                match m.method.parse() {
+                    Ok(method) => crate::sweep::label(method, m.d, m.m),
+                    Err(_) => format!("{} D={} M={}", m.method, m.d, m.m),
+                },
             )
         })
         .collect();

@@ -395,6 +395,8 @@ struct Cell<'a> {
     // The command stage's tick waiting for its answer: (stamp, measured, published).
     pending: Option<(Ns, JointVector, Ns)>,
     answers_too_late: u64,
+    /// Wall-clock time of each planning cycle of the trajectory node [ns].
+    planning_ns: Vec<u64>,
     /// The commands the stage sent, in order.
     sent: Vec<JointVector>,
     times: Vec<f64>,
@@ -490,7 +492,12 @@ impl<'a> Cell<'a> {
                 self.trajectory.on_observation(obs.exposure(), points);
             }
             (Part::Trajectory, Msg::JointState { stamp, q, .. }) => {
-                if let Some(out) = self.trajectory.on_joint_state(secs(stamp), &q) {
+                let started = std::time::Instant::now();
+                let planned = self.trajectory.on_joint_state(secs(stamp), &q);
+                if planned.is_some() {
+                    self.planning_ns.push(started.elapsed().as_nanos() as u64);
+                }
+                if let Some(out) = planned {
                     observer.trajectory(secs(now), &out.joints, &out.sensed, &out.positions);
                     self.plans.insert(
                         stamp,
@@ -763,6 +770,7 @@ pub fn run(
         image: vec![0u8; (w * h) as usize],
         pending: None,
         answers_too_late: 0,
+        planning_ns: Vec::with_capacity(cycles as usize),
         sent: Vec::with_capacity(cycles as usize),
         times: Vec::new(),
         actual: Vec::with_capacity(cycles as usize),
@@ -859,6 +867,7 @@ pub fn run(
     );
     metrics.peak_joint_accel_command_radps2 =
         metrics::peak_second_difference(&sim.sent, Some(rest), t0);
+    (metrics.planning_us_median, metrics.planning_us_p99) = percentiles_us(&mut sim.planning_ns);
     Ok(SimulationResult {
         trace,
         metrics,
@@ -875,4 +884,14 @@ pub fn run(
         world_paused_s: secs(sim.paused),
         guard_bound_radps2: sim.stage.guard_bound_acceleration(),
     })
+}
+
+/// The median and 99th percentile of `ns` in µs (0 for none).
+fn percentiles_us(ns: &mut [u64]) -> (f64, f64) {
+    if ns.is_empty() {
+        return (0.0, 0.0);
+    }
+    ns.sort_unstable();
+    let at = |q: f64| ns[((ns.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
+    (at(0.5), at(0.99))
 }

@@ -21,13 +21,10 @@ pub struct Variant {
 }
 
 impl Variant {
-    /// Name of the run for progress and error messages: `explicit`, or the method with D and
-    /// M (`modified D=0.06 M=0.001`).
+    /// Name of the run for progress and error messages: `explicit` or `ruckig`, or the method
+    /// with D and M (`modified D=0.06 M=0.001`).
     pub fn label(&self) -> String {
-        match self.method {
-            Method::Explicit => "explicit".into(),
-            m => format!("{m} D={} M={}", self.d, self.m),
-        }
+        label(self.method, self.d, self.m)
     }
 
     /// `setup` with this filter on base x.
@@ -41,7 +38,16 @@ impl Variant {
     }
 }
 
-/// The paper's settings of figures 7 and 8: explicit, then 3.1 and 3.2 at each (D, M).
+/// The name of a run: `explicit` and `ruckig` take no D and M, the filters are named with them.
+pub fn label(method: Method, d: f64, m: f64) -> String {
+    match method {
+        Method::Explicit | Method::Ruckig => method.to_string(),
+        method => format!("{method} D={d} M={m}"),
+    }
+}
+
+/// The paper's settings of figures 7 and 8: explicit, then 3.1 and 3.2 at each (D, M); and
+/// the peer, Ruckig, when the build has it.
 pub fn paper_variants() -> Vec<Variant> {
     let mut v = vec![Variant {
         method: Method::Explicit,
@@ -52,6 +58,13 @@ pub fn paper_variants() -> Vec<Variant> {
         for method in [Method::Impedance, Method::Modified] {
             v.push(Variant { method, d, m });
         }
+    }
+    if cfg!(feature = "ruckig") {
+        v.push(Variant {
+            method: Method::Ruckig,
+            d: 0.0,
+            m: 0.0,
+        });
     }
     v
 }
@@ -115,12 +128,12 @@ pub fn run_all(
 /// A markdown table of runs.
 pub fn markdown(rows: &[Metrics]) -> String {
     let mut s = String::from(
-        "| method | D [s] | M [s^2] | mean edge distance, desired [mm] | mean edge distance, actual [mm] | max, actual [mm] | peak Cartesian accel. [m/s^2] (x) | peak joint command accel. [rad/s^2] | accel. limit hits | lag [ms] |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+        "| method | D [s] | M [s^2] | mean edge distance, desired [mm] | mean edge distance, actual [mm] | max, actual [mm] | peak Cartesian accel. [m/s^2] (x) | peak joint command accel. [rad/s^2] | accel. limit hits | lag [ms] | planning [µs/cycle], median (p99) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in rows {
         s += &format!(
-            "| {} | {} | {} | {:.2} | {:.2} | {:.1} | {:.2} ({:.2}) | {:.0} | {} | {:.0} |\n",
+            "| {} | {} | {} | {:.2} | {:.2} | {:.1} | {:.2} ({:.2}) | {:.0} | {} | {:.0} | {:.0} ({:.0}) |\n",
             m.method,
             m.d,
             m.m,
@@ -131,7 +144,9 @@ pub fn markdown(rows: &[Metrics]) -> String {
             m.peak_cartesian_accel_desired_x_mps2,
             m.peak_joint_accel_command_max(),
             m.accel_limit_hits,
-            m.lag_s * 1e3
+            m.lag_s * 1e3,
+            m.planning_us_median,
+            m.planning_us_p99
         );
     }
     s
@@ -140,11 +155,11 @@ pub fn markdown(rows: &[Metrics]) -> String {
 /// The same as CSV, one line per run.
 pub fn csv(rows: &[Metrics]) -> String {
     let mut s = String::from(
-        "method,D_s,M_s2,layout,mean_edge_distance_desired_m,mean_edge_distance_actual_m,max_edge_distance_actual_m,mean_tracking_error_m,peak_cartesian_accel_desired_mps2,peak_cartesian_accel_desired_x_mps2,peak_joint_accel_command_radps2_max,accel_limit_hits,lag_s\n",
+        "method,D_s,M_s2,layout,mean_edge_distance_desired_m,mean_edge_distance_actual_m,max_edge_distance_actual_m,mean_tracking_error_m,peak_cartesian_accel_desired_mps2,peak_cartesian_accel_desired_x_mps2,peak_joint_accel_command_radps2_max,accel_limit_hits,lag_s,planning_us_median,planning_us_p99\n",
     );
     for m in rows {
         s += &format!(
-            "{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.3},{},{:.4}\n",
+            "{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.4},{:.4},{:.3},{},{:.4},{:.1},{:.1}\n",
             m.method,
             m.d,
             m.m,
@@ -157,7 +172,9 @@ pub fn csv(rows: &[Metrics]) -> String {
             m.peak_cartesian_accel_desired_x_mps2,
             m.peak_joint_accel_command_max(),
             m.accel_limit_hits,
-            m.lag_s
+            m.lag_s,
+            m.planning_us_median,
+            m.planning_us_p99
         );
     }
     s

@@ -197,6 +197,9 @@ pub struct TrajectoryCounters {
     pub cycles_skipped: u64,
     /// Re-synchronisations to the robot at rest.
     pub resyncs: u64,
+    /// Cycles in which method `ruckig` refused its input (the sensed path went to the guard
+    /// unsmoothed instead).
+    pub smoothing_refusals: u64,
 }
 
 /// The last plan: steps `k ..` of the horizon as committed by [`TrajectoryGenerator::update`].
@@ -213,6 +216,9 @@ struct LastPlan {
 pub struct TrajectoryGenerator {
     params: TrajectoryParams,
     filter: ImpedanceFilter,
+    /// Method `ruckig`: the peer, in place of the filter.
+    #[cfg(feature = "ruckig")]
+    ruckig: Option<crate::ruckig_tracking::RuckigTracker>,
     ik: IkSolver,
     reference: ReferenceMotion,
     /// Cycle index of the next update.
@@ -275,6 +281,8 @@ impl TrajectoryGenerator {
             out_rel: vec![Vector3::zeros(); params.filter.n_i + 1],
             params: params.clone(),
             filter,
+            #[cfg(feature = "ruckig")]
+            ruckig: ruckig_for(&params.filter, None),
             ik,
             reference,
             max_joint_acceleration: cell.limits.max_acceleration,
@@ -312,6 +320,10 @@ impl TrajectoryGenerator {
         params.validate()?;
         if params.filter != self.params.filter {
             self.filter = ImpedanceFilter::new(&params.filter)?;
+            #[cfg(feature = "ruckig")]
+            {
+                self.ruckig = ruckig_for(&params.filter, self.ruckig.take());
+            }
             self.sensed_rel
                 .resize(params.filter.n_i + 2, Vector3::zeros());
             self.out_rel.resize(params.filter.n_i + 1, Vector3::zeros());
@@ -613,6 +625,30 @@ impl TrajectoryGenerator {
             .collect()
     }
 
+    /// Method `ruckig`: plans this cycle's `out_rel` with Ruckig towards the sensed path within
+    /// `limit` (the first step's acceleration limits). False when the method is another, or
+    /// Ruckig refused (counted; the caller's filter then passes the sensed path on).
+    fn smooth_with_ruckig(&mut self, k: u64, limit: Vector3<f64>) -> bool {
+        #[cfg(feature = "ruckig")]
+        if let Some(r) = &mut self.ruckig {
+            let t0 = self.params.filter.cycle_time;
+            let jerk = Vector3::from(self.params.max_acceleration)
+                / (crate::ruckig_tracking::JERK_CYCLES * t0);
+            let planned = r.update(
+                k,
+                &self.sensed_rel,
+                &self.history_rel,
+                limit,
+                jerk,
+                &mut self.out_rel,
+            );
+            self.counters.smoothing_refusals += u64::from(planned.is_err());
+            return planned.is_ok();
+        }
+        let _ = (k, limit);
+        false
+    }
+
     /// The stored edge x for step `l`, if it was seen.
     fn stored(&self, l: u64) -> Option<f64> {
         l.checked_sub(self.store_start)
@@ -650,8 +686,12 @@ impl TrajectoryGenerator {
             sensed.push((r + self.sensed_rel[j], seen[j]));
         }
 
-        self.filter
-            .update(&self.sensed_rel, &self.history_rel, &mut self.out_rel);
+        let limits = self.acceleration_limits(n_i + 1);
+        if !self.smooth_with_ruckig(k, limits[0]) {
+            self.filter
+                .update(&self.sensed_rel, &self.history_rel, &mut self.out_rel);
+        }
+        let ruckig = self.params.filter.method == impedance::Method::Ruckig;
         // The whole horizon goes through the acceleration limit, so it can anticipate.
         let mut positions: Vec<Vector3<f64>> = (0..=n_i)
             .map(|i| {
@@ -661,15 +701,15 @@ impl TrajectoryGenerator {
                     + self.out_rel[i]
             })
             .collect();
-        let limits = self.acceleration_limits(n_i + 1);
         let changed = impedance::limit_acceleration(&self.history_abs, &mut positions, &limits, t0);
         if changed.iter().any(|c| *c) {
             self.counters.accel_limited_cycles += 1;
         }
-        // At the limit: the committed step's acceleration is the limit itself.
+        // At the limit: the committed step's acceleration is the limit itself (reached by the
+        // guard, or by Ruckig, which runs at its limits by design).
         let a0 = (positions[0] - 2.0 * self.history_abs[1] + self.history_abs[0]) / (t0 * t0);
         let at_limit: [bool; 3] =
-            std::array::from_fn(|i| changed[i] && a0[i].abs() >= 0.999 * limits[0][i]);
+            std::array::from_fn(|i| (changed[i] || ruckig) && a0[i].abs() >= 0.999 * limits[0][i]);
         if at_limit.iter().any(|l| *l) {
             self.counters.accel_limit_hits += 1;
         }
@@ -701,6 +741,13 @@ impl TrajectoryGenerator {
         }
         if joints.is_empty() {
             positions.clear();
+        }
+        #[cfg(feature = "ruckig")]
+        if let Some(p) = positions.first() {
+            let reference = self.reference.state(self.tau_at(0).max(0.0)).position;
+            if let Some(r) = &mut self.ruckig {
+                r.commit(k, p - reference);
+            }
         }
 
         // The filter's own output is its initial condition next cycle (section 3.3). The
@@ -738,6 +785,21 @@ impl TrajectoryGenerator {
             ik_error,
         }
     }
+}
+
+/// The Ruckig tracker for `filter`: `current` kept while the method stays `ruckig` at the same
+/// cycle time, a new one when it becomes `ruckig`, none otherwise.
+#[cfg(feature = "ruckig")]
+fn ruckig_for(
+    filter: &ImpedanceParams,
+    current: Option<crate::ruckig_tracking::RuckigTracker>,
+) -> Option<crate::ruckig_tracking::RuckigTracker> {
+    use crate::ruckig_tracking::RuckigTracker;
+    (filter.method == impedance::Method::Ruckig).then(|| {
+        current
+            .filter(|r| r.cycle_time() == filter.cycle_time)
+            .unwrap_or_else(|| RuckigTracker::new(filter.cycle_time))
+    })
 }
 
 /// The tool orientation from `from` (measured at a re-synchronisation, step `start`) to `to`
@@ -856,7 +918,11 @@ mod tests {
 
     #[test]
     fn follows_an_edge_parallel_to_the_reference() {
-        for method in [Method::Explicit, Method::Impedance, Method::Modified] {
+        let mut methods = vec![Method::Explicit, Method::Impedance, Method::Modified];
+        if cfg!(feature = "ruckig") {
+            methods.push(Method::Ruckig);
+        }
+        for method in methods {
             let (mut g, cell) = generator(method);
             let x_edge = cell.reference.state(0.0).position.x + 0.01;
             let out = run(&mut g, |_| Some(x_edge), 300, 300);
@@ -958,6 +1024,30 @@ mod tests {
             .map(|o| (o.positions[0].x - x_edge).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    #[cfg(feature = "ruckig")]
+    fn ruckig_is_switched_on_and_off_live_within_the_limits() {
+        let (mut g, cell) = generator(Method::Modified);
+        let x_edge = cell.reference.state(0.0).position.x + 0.01;
+        run(&mut g, |_| Some(x_edge), 40, 40);
+        let mut p = g.params().clone();
+        p.filter.method = Method::Ruckig;
+        g.set_params(&p).unwrap();
+        let out = run(&mut g, |_| Some(x_edge), 200, 200);
+        let last = out.last().unwrap();
+        assert!((last.positions[0].x - x_edge).abs() < 1e-6, "{last:?}");
+        assert_eq!(g.counters().smoothing_refusals, 0);
+        // The switch continued from the committed path: no step beyond the limit.
+        let xs: Vec<f64> = out.iter().map(|o| o.positions[0].x).collect();
+        for w in xs.windows(3) {
+            let a = (w[2] - 2.0 * w[1] + w[0]) / 0.012f64.powi(2);
+            assert!(a.abs() <= g.params().max_acceleration[0] + 1e-6, "{a}");
+        }
+        p.filter.method = Method::Explicit;
+        g.set_params(&p).unwrap();
+        assert!(g.ruckig.is_none());
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The comparison of the paper's figures 7 and 8 on the figure-1-like layout keeps the paper's
 //! order (not its values): explicit tracks closest but runs at the acceleration limit; at every
 //! setting the modified method (3.2) is closer to the edge than 3.1, and 3.1 lags visibly.
+//! With the `ruckig` feature the peer is in the table too, and lags where 3.2 does not.
 //! The numbers are in docs/measurements.md; `edge_servo sweep --grid paper` regenerates them.
 
 use edge_servo::cell::source_share_dir;
@@ -164,4 +165,22 @@ fn the_paper_comparison_keeps_its_order() {
     }
     // Smoothing buys acceleration: the heaviest setting never reaches the limit.
     assert_eq!(find(Method::Modified, 0.2).0.accel_limit_hits, 0);
+    // The peer: Ruckig towards the current target, within the same limit (checked above for
+    // every run), lags where 3.2 does not and ends farther from the edge (measured on 4 passes:
+    // 5.76 against 2.49 mm, lag 0.030 against 0.003 s; docs/measurements.md).
+    if cfg!(feature = "ruckig") {
+        let (ruckig, _, _) = find(Method::Ruckig, 0.0);
+        let (modified, _, _) = find(Method::Modified, 0.06);
+        assert!(
+            ruckig.lag_s > modified.lag_s + 2.0 * t0,
+            "ruckig lag {} s, 3.2 at D = 0.06 s {} s",
+            ruckig.lag_s,
+            modified.lag_s
+        );
+        assert!(
+            ruckig.mean_edge_distance_actual_m > 1.5 * modified.mean_edge_distance_actual_m,
+            "ruckig {ruckig:?}"
+        );
+        assert!(ruckig.accel_limit_hits > 0, "Ruckig never at its limit");
+    }
 }

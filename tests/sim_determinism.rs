@@ -14,8 +14,10 @@ fn two_runs_are_the_same() {
     let b = sim::run(&setup(), &source_share_dir(), &mut NoObserver).unwrap();
     assert_eq!(a.trace, b.trace);
     let (mut ma, mut mb) = (a.metrics, b.metrics);
-    ma.wall_s = 0.0;
-    mb.wall_s = 0.0;
+    // Measured times differ between runs; everything else is the same.
+    for m in [&mut ma, &mut mb] {
+        (m.wall_s, m.planning_us_median, m.planning_us_p99) = (0.0, 0.0, 0.0);
+    }
     assert_eq!(ma, mb);
     assert!(a.images > 50 && a.failed_images == 0);
     // A different noise seed gives a different run: the test can tell.

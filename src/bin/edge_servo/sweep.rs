@@ -13,7 +13,7 @@ use crate::common::{jobs, out_dir, simulation_setup, SimulateArgs};
 pub(crate) enum Grid {
     /// The modified method over D in {0.02, 0.06, 0.2} s and M in {0.0001, 0.001, 0.01} s^2.
     Figure9,
-    /// Explicit and both methods at the paper's three settings.
+    /// Explicit and both methods at the paper's three settings, and the peer, ruckig.
     Paper,
 }
 
