@@ -3,7 +3,10 @@
 //! twice, from the same kind of state: on a straight edge, where the filtered path is within the
 //! acceleration limit and the limit's QP (clarabel) is not called, and at a vertex of a zigzag
 //! edge (explicit control: the limit binds and the QP solves; checked before it is timed).
-//! Each iteration runs the cycle on a copy of the generator taken in that state.
+//! Each iteration runs the cycle on a copy of the generator taken in that state. The vertex
+//! cycle once more with method `ruckig` (the peer, `src/ruckig_tracking.rs`), and the two
+//! smoothings alone on the same vertex: the acceleration limit's QP over the horizon against
+//! one Ruckig update towards the same sensed path, from the same committed state and limit.
 //! Run: `cargo bench --bench impedance`.
 
 use std::hint::black_box;
@@ -58,14 +61,18 @@ fn control_cycle(c: &mut Criterion) {
         let phase = (y / 0.1).rem_euclid(2.0);
         Some(x0 + 0.01 * (1.0 - 2.0 * (phase - 1.0).abs()))
     };
-    let explicit = TrajectoryParams {
+    let with = |method| TrajectoryParams {
         filter: ImpedanceParams {
-            method: Method::Explicit,
+            method,
             ..params.filter.clone()
         },
         ..params.clone()
     };
-    for (name, params, edge, binds) in [
+    let explicit = with(Method::Explicit);
+    #[cfg(feature = "ruckig")]
+    let ruckig = with(Method::Ruckig);
+    #[allow(unused_mut)]
+    let mut cases = vec![
         (
             "control_cycle_filter_ik_feedforward",
             &params,
@@ -78,7 +85,16 @@ fn control_cycle(c: &mut Criterion) {
             &zigzag,
             true,
         ),
-    ] {
+    ];
+    // Ruckig runs at its limit by design: `limited` is its own acceleration at the bound.
+    #[cfg(feature = "ruckig")]
+    cases.push((
+        "control_cycle_ruckig_ik_feedforward_vertex",
+        &ruckig,
+        &zigzag,
+        true,
+    ));
+    for (name, params, edge, binds) in cases {
         let mut g = TrajectoryGenerator::new(params, &cell).expect("generator");
         let extra = g.extra_steps(params.filter.cycle_time);
         // Run until the first cycle (after a second of tracking) whose x limit is as wanted,
@@ -109,5 +125,77 @@ fn control_cycle(c: &mut Criterion) {
     }
 }
 
+/// The QP of the acceleration limit against Ruckig, alone, at the first vertex of the zigzag
+/// where explicit control binds: the sensed path of that cycle, the two committed positions
+/// before it and the x limit the generator used (4 m/s^2 along x at the default joint budget,
+/// here the configured caps).
+#[cfg(feature = "ruckig")]
+fn smoothing_at_a_vertex(c: &mut Criterion) {
+    use edge_servo::impedance::limit_acceleration;
+    use edge_servo::ruckig_tracking::{RuckigTracker, JERK_CYCLES};
+    let cell = CellConfig::from_share_dir(source_share_dir()).expect("cell");
+    let params = TrajectoryParams {
+        filter: ImpedanceParams {
+            method: Method::Explicit,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let t0 = params.filter.cycle_time;
+    let x0 = cell.reference.state(0.0).position.x;
+    let zigzag = move |y: f64| {
+        let phase = (y / 0.1).rem_euclid(2.0);
+        Some(x0 + 0.01 * (1.0 - 2.0 * (phase - 1.0).abs()))
+    };
+    let mut g = TrajectoryGenerator::new(&params, &cell).expect("generator");
+    let extra = g.extra_steps(t0);
+    let mut committed = Vec::new();
+    let mut vertex = None;
+    for k in 0..2000 {
+        g.observe_edge(zigzag, extra);
+        let out = g.update();
+        if k > 80 && out.limited[0] && committed.len() >= 2 {
+            vertex = Some(out);
+            break;
+        }
+        committed.push(out.positions[0]);
+    }
+    let out = vertex.expect("a cycle where the limit binds");
+    let history = [
+        committed[committed.len() - 2],
+        committed[committed.len() - 1],
+    ];
+    let sensed: Vec<Vector3<f64>> = out.sensed.iter().map(|(p, _)| *p).collect();
+    let limit = Vector3::new(4.0, params.max_acceleration[1], params.max_acceleration[2]);
+    let limits = vec![limit; sensed.len() - 1];
+    let mut path = sensed[1..].to_vec();
+    assert!(
+        limit_acceleration(&history, &mut path, &limits, t0)[0],
+        "the QP solves"
+    );
+    c.bench_function("acceleration_limit_qp_at_a_vertex", |b| {
+        b.iter_batched_ref(
+            || sensed[1..].to_vec(),
+            |path| limit_acceleration(black_box(&history), path, &limits, t0),
+            BatchSize::SmallInput,
+        )
+    });
+    let jerk = Vector3::from(params.max_acceleration) / (JERK_CYCLES * t0);
+    let mut out = vec![Vector3::zeros(); sensed.len() - 1];
+    c.bench_function("ruckig_update_at_a_vertex", |b| {
+        b.iter_batched_ref(
+            || RuckigTracker::new(t0),
+            |r| {
+                r.update(1, black_box(&sensed), &history, limit, jerk, &mut out)
+                    .expect("planned")
+            },
+            BatchSize::SmallInput,
+        )
+    });
+}
+
+#[cfg(feature = "ruckig")]
+criterion_group!(benches, filter, control_cycle, smoothing_at_a_vertex);
+#[cfg(not(feature = "ruckig"))]
 criterion_group!(benches, filter, control_cycle);
 criterion_main!(benches);

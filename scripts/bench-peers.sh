@@ -9,6 +9,9 @@
 # The comparisons so far:
 #   1. edge extraction: ours against OpenCV (Canny, and a Sobel sub-pixel pipeline), with one
 #      thread and all threads, on 200 rendered frames written once and read by each;
+#   2. the smoothing against Ruckig: `sweep --grid paper` (explicit, 3.1 and 3.2 at the paper's
+#      settings, and method ruckig) on every shipped layout, one job at a time so the planning
+#      times are not shared with another run;
 #   5. simulate with its bag against simulate --no-bag, interleaved.
 # Each figure is reported beside its ratio to ours from the same run, with the machine's load
 # and the number of repetitions; medians and ranges, not the best run.
@@ -36,6 +39,16 @@ target/release/examples/bench_peers ours "$out/frames" "$repeats" \
     | sed 's/^{/{"kind":"edge",/' >> "$results"
 "$VENV/bin/python" scripts/bench_peers.py opencv "$out/frames" "$repeats" \
     | sed 's/^{/{"kind": "edge", /' >> "$results"
+
+echo "bench-peers: the smoothing against Ruckig" >&2
+for layout in figure1 curve sheets step; do
+    for i in $(seq "$repeats"); do
+        target/release/edge_servo sweep --grid paper --jobs 1 --quiet \
+            --layout "params/layouts/$layout.yaml" --out "$out/sweep/$layout/$i" > /dev/null
+    done
+    "$VENV/bin/python" scripts/bench_peers.py smoothing "$layout" "$out/sweep/$layout"/*/sweep.csv \
+        >> "$results"
+done
 
 echo "bench-peers: simulate with and without its bag" >&2
 rate() { # the real-time factor simulate printed

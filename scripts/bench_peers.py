@@ -1,6 +1,7 @@
 """The Python side of scripts/bench-peers.sh.
 
     python scripts/bench_peers.py opencv DIR [REPEATS]
+    python scripts/bench_peers.py smoothing LAYOUT SWEEP.csv...
     python scripts/bench_peers.py report OUT.json OUT.md RESULTS.jsonl
 
 `opencv`: the same frames as the package's extractor (written once by
@@ -19,10 +20,15 @@ Prints one JSON object per pipeline and thread count (a line each):
 Times are per frame (median over REPEATS passes over all frames, with their range); the
 accuracy is the error across the edge on the table, |v - v_true| times the size of a pixel step
 there (mm), over every column truth.json scores.
+
+`smoothing`: the sweep.csv of each run of `edge_servo sweep --grid paper` on one layout, one
+JSON object per method and setting: the metrics and the planning time per cycle.
 """
 
+import csv
 import json
 import pathlib
+import statistics
 import sys
 import time
 
@@ -127,6 +133,27 @@ def opencv(directory, repeats):
             print(json.dumps(result), flush=True)
 
 
+def smoothing(layout, csvs):
+    """One layout's `sweep --grid paper` runs: the metrics (the same in every run, the
+    simulation is deterministic) and the planning time per cycle, median over the runs."""
+    runs = [list(csv.DictReader(open(p))) for p in csvs]
+    for i, row in enumerate(runs[0]):
+        median = [float(r[i]["planning_us_median"]) for r in runs]
+        p99 = [float(r[i]["planning_us_p99"]) for r in runs]
+        print(json.dumps({
+            "kind": "smoothing", "layout": layout, "runs": len(runs), "method": row["method"],
+            "D": float(row["D_s"]), "M": float(row["M_s2"]),
+            "mean_edge_distance_actual_mm": float(row["mean_edge_distance_actual_m"]) * 1e3,
+            "max_edge_distance_actual_mm": float(row["max_edge_distance_actual_m"]) * 1e3,
+            "peak_accel_x_mps2": float(row["peak_cartesian_accel_desired_x_mps2"]),
+            "accel_limit_hits": int(row["accel_limit_hits"]),
+            "lag_ms": float(row["lag_s"]) * 1e3,
+            "planning_us_median": statistics.median(median),
+            "planning_us_median_range": [min(median), max(median)],
+            "planning_us_p99": statistics.median(p99),
+        }), flush=True)
+
+
 def fmt(x, digits=3):
     return "-" if x is None else f"{x:.{digits}g}"
 
@@ -137,6 +164,7 @@ def report(out_json, out_md, results):
     meta = next(r for r in lines if r.get("kind") == "machine")
     edges = [r for r in lines if r.get("kind") == "edge"]
     sims = [r for r in lines if r.get("kind") == "simulate"]
+    smooth = [r for r in lines if r.get("kind") == "smoothing"]
     ours = next(r for r in edges if r["name"] == "edge_servo")
     md = [
         "# Measured against the peers, in one run",
@@ -162,6 +190,37 @@ def report(out_json, out_md, results):
             f"{fmt(r['x_error_rms_mm'])} | {fmt(r['x_error_p99_mm'])} | "
             f"{fmt(r['x_error_max_mm'])} | {r['points']} |"
         )
+    if smooth:
+        md += [
+            "",
+            f"## The smoothing against Ruckig: `sweep --grid paper` on each layout, "
+            f"{smooth[0]['runs']} runs",
+            "",
+            "The same cell, limits and guard for every method; ruckig plans towards the sensed "
+            "edge of the current step (`src/ruckig_tracking.rs`). Distances of the actual path "
+            "to the true edge; planning: one cycle of impedance_trajectory (smoothing, guard, IK "
+            "of the preview), median over the cycles, median (range) over the runs; ratios to "
+            "modified D=0.06 M=0.001 on the same layout.",
+            "",
+            "| layout | method | D [s] | M [s^2] | mean [mm] | / modified | max [mm] | peak accel. x "
+            "[m/s^2] | limit hits | lag [ms] | planning [µs/cycle] | / modified | p99 [µs] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in smooth:
+            ours = next(o for o in smooth if o["layout"] == r["layout"]
+                        and o["method"] == "modified" and o["D"] == 0.06)
+            named = r["method"] in ("explicit", "ruckig")
+            lo, hi = r["planning_us_median_range"]
+            md.append(
+                f"| {r['layout']} | {r['method']} | {'-' if named else r['D']} | "
+                f"{'-' if named else r['M']} | {r['mean_edge_distance_actual_mm']:.2f} | "
+                f"{r['mean_edge_distance_actual_mm'] / ours['mean_edge_distance_actual_mm']:.2f} | "
+                f"{r['max_edge_distance_actual_mm']:.1f} | {r['peak_accel_x_mps2']:.2f} | "
+                f"{r['accel_limit_hits']} | {r['lag_ms']:.0f} | {r['planning_us_median']:.0f} "
+                f"({lo:.0f} to {hi:.0f}) | "
+                f"{r['planning_us_median'] / ours['planning_us_median']:.2f} | "
+                f"{r['planning_us_p99']:.0f} |"
+            )
     if sims:
         s = sims[0]
         md += [
@@ -178,13 +237,16 @@ def report(out_json, out_md, results):
         ]
     pathlib.Path(out_md).write_text("\n".join(md) + "\n")
     pathlib.Path(out_json).write_text(json.dumps(
-        {"machine": meta, "edge_extraction": edges, "simulate_bag": sims}, indent=1))
+        {"machine": meta, "edge_extraction": edges, "smoothing": smooth, "simulate_bag": sims},
+        indent=1))
     print("\n".join(md))
 
 
 def main():
     if len(sys.argv) >= 3 and sys.argv[1] == "opencv":
         opencv(pathlib.Path(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) > 3 else 5)
+    elif len(sys.argv) >= 4 and sys.argv[1] == "smoothing":
+        smoothing(sys.argv[2], sys.argv[3:])
     elif len(sys.argv) == 5 and sys.argv[1] == "report":
         report(*sys.argv[2:])
     else:
