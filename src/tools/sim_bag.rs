@@ -2,8 +2,16 @@
 //! topics with the same types, stamped in simulated time (0 at the start of the run), with the
 //! log time of each message the time it would have been published. The bag replays through the
 //! nodes with `use_sim_time` (`edge_servo play --clock`).
+//!
+//! The simulation hands each message to a thread of its own that owns the [`BagWriter`]
+//! (serialization, chunks, CRCs, the file), so on a machine with two cores the bag is written
+//! while the simulation goes on; the images' buffers come back to be filled again. The
+//! messages reach the writer in the order they were made: the bag is the same byte for byte as
+//! one written in line.
 
 use std::path::Path;
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::thread::JoinHandle;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
@@ -36,15 +44,25 @@ pub struct SimBagSetup {
     pub compression: ChunkCompression,
 }
 
+/// One message for the writer's thread: it writes it into the bag.
+type Job = Box<dyn FnOnce(&mut BagWriter) -> Result<(), BagError> + Send>;
+
+/// Messages in flight to the writer's thread: enough to ride over a chunk's write, few enough
+/// (16 images are 5 MB) to bound the memory.
+const IN_FLIGHT: usize = 16;
+
 /// A [`SimObserver`] that writes a bag (and forwards progress to another observer).
 pub struct SimBag<'a> {
-    writer: Option<BagWriter>,
+    /// The topics, by name, and their ids.
+    topics: Vec<(&'static str, TopicId)>,
+    jobs: Option<SyncSender<Job>>,
+    /// Images the writer's thread is done with, to be filled again, and where it sends them.
+    free: Receiver<Image>,
+    done: SyncSender<Image>,
+    writer: Option<JoinHandle<Result<BagMetadata, BagError>>>,
     setup: SimBagSetup,
     order: JointOrder,
-    error: Option<BagError>,
     inner: &'a mut dyn SimObserver,
-    /// The last image written, its buffers reused for the next.
-    image: Image,
 }
 
 fn ns(t: f64) -> u64 {
@@ -65,50 +83,98 @@ impl<'a> SimBag<'a> {
             ..Default::default()
         };
         let mut writer = BagWriter::create(dir, options)?;
+        let mut topics = Vec::new();
         for topic in CELL_TOPICS.iter().filter(|t| t.name != topics::DIAGNOSTICS) {
-            writer.add_topic(topic.spec())?;
+            topics.push((topic.name, writer.add_topic(topic.spec())?));
         }
+        let (jobs, inbox) = mpsc::sync_channel::<Job>(IN_FLIGHT);
+        let (done, free) = mpsc::sync_channel::<Image>(IN_FLIGHT + 1);
+        let writer = std::thread::Builder::new()
+            .name("sim-bag-writer".into())
+            .spawn(move || {
+                // The first error is kept and the rest drained, so the simulation never blocks
+                // on a writer that has stopped writing.
+                let mut error = None;
+                for job in inbox {
+                    if error.is_none() {
+                        error = job(&mut writer).err();
+                    }
+                }
+                match error {
+                    Some(e) => Err(e),
+                    None => writer.finish(),
+                }
+            })
+            .map_err(|e| BagError::Io {
+                path: dir.to_path_buf(),
+                action: "start the thread that writes the bag",
+                source: e,
+            })?;
         Ok(SimBag {
-            order: JointOrder::new(setup.joint_names.clone()),
+            topics,
+            jobs: Some(jobs),
+            free,
+            done,
             writer: Some(writer),
+            order: JointOrder::new(setup.joint_names.clone()),
             setup,
-            error: None,
             inner,
-            image: Image::default(),
         })
     }
 
-    fn id(&self, topic: &str) -> Option<TopicId> {
-        self.writer.as_ref()?.topic_id(topic)
-    }
-
-    fn write<M: RosMessage>(&mut self, topic: &str, log: f64, publish: f64, msg: &M) {
-        if self.error.is_some() {
+    /// Hands `msg` to the writer's thread; `then` gets it back once written.
+    fn write_then<M: RosMessage + Send + 'static>(
+        &mut self,
+        topic: &str,
+        log: f64,
+        publish: f64,
+        msg: M,
+        then: impl FnOnce(M) + Send + 'static,
+    ) {
+        let Some(&(_, id)) = self.topics.iter().find(|t| t.0 == topic) else {
             return;
-        }
-        let Some(id) = self.id(topic) else { return };
-        if let Some(w) = self.writer.as_mut() {
-            if let Err(e) = w.write_message(id, ns(log), ns(publish), msg) {
-                self.error = Some(e);
+        };
+        let (log, publish) = (ns(log), ns(publish));
+        let job: Job = Box::new(move |w| {
+            let written = w.write_message(id, log, publish, &msg);
+            then(msg);
+            written
+        });
+        // A send fails only when the writer's thread has ended: `finish` says why.
+        if let Some(jobs) = &self.jobs {
+            if jobs.send(job).is_err() {
+                self.jobs = None;
             }
         }
     }
 
+    fn write<M: RosMessage + Send + 'static>(
+        &mut self,
+        topic: &str,
+        log: f64,
+        publish: f64,
+        msg: M,
+    ) {
+        self.write_then(topic, log, publish, msg, drop);
+    }
+
     /// Closes the bag (metadata.yaml and the summary); the first write error, if any.
     pub fn finish(mut self) -> Result<BagMetadata, BagError> {
+        drop(self.jobs.take());
         let writer = self.writer.take().expect("finished once");
-        let metadata = writer.finish()?;
-        match self.error.take() {
-            Some(e) => Err(e),
-            None => Ok(metadata),
-        }
+        writer.join().unwrap_or_else(|_| {
+            Err(BagError::Topic {
+                topic: "(all)".into(),
+                reason: "the bag's writer thread panicked".into(),
+            })
+        })
     }
 }
 
 impl SimObserver for SimBag<'_> {
     fn joint_state(&mut self, t: f64, position: &JointVector, velocity: &JointVector) {
         let msg = self.order.to_joint_state(time(t), position, velocity);
-        self.write(topics::JOINT_STATES, t, t, &msg);
+        self.write(topics::JOINT_STATES, t, t, msg);
         self.inner.joint_state(t, position, velocity);
     }
 
@@ -118,9 +184,10 @@ impl SimObserver for SimBag<'_> {
             frame_id: self.setup.camera_frame.clone(),
         };
         let info = camera_info(header.clone(), &self.setup.camera);
-        self.write(topics::CAMERA_INFO, published, published, &info);
-        // The image message is kept between fields: its pixels are copied, not allocated.
-        let mut image = std::mem::take(&mut self.image);
+        self.write(topics::CAMERA_INFO, published, published, info);
+        // An image the writer is done with is filled again: its pixels are copied, not
+        // allocated.
+        let mut image = self.free.try_recv().unwrap_or_default();
         image.header = header;
         image.height = height;
         image.width = width;
@@ -129,8 +196,10 @@ impl SimObserver for SimBag<'_> {
         image.step = width;
         image.data.clear();
         image.data.extend_from_slice(mono8);
-        self.write(topics::IMAGE, published, published, &image);
-        self.image = image;
+        let done = self.done.clone();
+        self.write_then(topics::IMAGE, published, published, image, move |image| {
+            let _ = done.try_send(image);
+        });
         self.inner.image(exposure, published, width, height, mono8);
     }
 
@@ -149,7 +218,7 @@ impl SimObserver for SimBag<'_> {
             points,
             error,
         );
-        self.write(topics::EDGE, published, published, &msg);
+        self.write(topics::EDGE, published, published, msg);
         self.inner
             .edge(exposure, published, camera_pose, points, error);
     }
@@ -165,22 +234,22 @@ impl SimObserver for SimBag<'_> {
             let msg = self
                 .order
                 .to_trajectory(time(t), joints, self.setup.cycle_time);
-            self.write(topics::DESIRED_TRAJECTORY, t, t, &msg);
+            self.write(topics::DESIRED_TRAJECTORY, t, t, msg);
             let header = Header {
                 stamp: time(t),
                 frame_id: self.setup.base_frame.clone(),
             };
             let o = self.setup.orientation;
             let sensed_path = path(header.clone(), sensed.iter().map(|s| s.0), &o);
-            self.write(topics::SENSED_PATH, t, t, &sensed_path);
+            self.write(topics::SENSED_PATH, t, t, sensed_path);
             let desired_path = path(header, desired.iter().copied(), &o);
-            self.write(topics::DESIRED_PATH, t, t, &desired_path);
+            self.write(topics::DESIRED_PATH, t, t, desired_path);
         }
         self.inner.trajectory(t, joints, sensed, desired);
     }
 
     fn command(&mut self, t: f64, q: &JointVector) {
-        self.write(topics::COMMANDS, t, t, &command_message(q));
+        self.write(topics::COMMANDS, t, t, command_message(q));
         self.inner.command(t, q);
     }
 
