@@ -165,6 +165,8 @@ def report(out_json, out_md, results):
     edges = [r for r in lines if r.get("kind") == "edge"]
     sims = [r for r in lines if r.get("kind") == "simulate"]
     smooth = [r for r in lines if r.get("kind") == "smoothing"]
+    dds = [r for r in lines if r.get("kind") == "dds"]
+    records = [r for r in lines if r.get("kind") == "record"]
     ours = next(r for r in edges if r["name"] == "edge_servo")
     md = [
         "# Measured against the peers, in one run",
@@ -221,6 +223,35 @@ def report(out_json, out_md, results):
                 f"{r['planning_us_median'] / ours['planning_us_median']:.2f} | "
                 f"{r['planning_us_p99']:.0f} |"
             )
+    if dds:
+        names = {"rust": "Rust", "rclpy": "rclpy"}
+        md += [
+            "",
+            f"## DDS round trips, {dds[0]['count']} each",
+            "",
+            "One message out and back, the next sent 5 ms after the return; on one host, rclpy "
+            "with the package's Fast DDS profile; median and 99th percentile of the round "
+            "trip, the ratio of the median to Rust -> Rust's.",
+            "",
+            "| message | pinger -> echo | median [ms] | p99 [ms] | / Rust -> Rust | lost |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in dds:
+            r["rtt_median_ms"] = statistics.median(r["rtt_ms"]) if r["rtt_ms"] else None
+            ordered = sorted(r["rtt_ms"])
+            r["rtt_p99_ms"] = ordered[round(0.99 * (len(ordered) - 1))] if ordered else None
+        for r in dds:
+            base = next(b for b in dds if b["type"] == r["type"] and b["pinger"] == "rust"
+                        and b["echo"] == "rust")
+            ratio = ("-" if not (r["rtt_median_ms"] and base["rtt_median_ms"]) else
+                     f"{r['rtt_median_ms'] / base['rtt_median_ms']:.2f}")
+            what = ("640 x 480 mono8 Image" if r["type"] == "image"
+                    else "JointTrajectory, 16 points")
+            md.append(
+                f"| {what} | {names[r['pinger']]} -> {names[r['echo']]} | "
+                f"{fmt(r['rtt_median_ms'])} | {fmt(r['rtt_p99_ms'])} | {ratio} | "
+                f"{r['lost']} of {r['count']} |"
+            )
     if sims:
         s = sims[0]
         md += [
@@ -235,9 +266,42 @@ def report(out_json, out_md, results):
             f"{fmt(max(s['no_bag']))} |",
             f"| with / without | {s['bag_median'] / s['no_bag_median']:.2f} | |",
         ]
+    if records:
+        md += [
+            "",
+            f"## `edge_servo record` against rosbags' writer, each alone on the same stream, "
+            f"{len(records) // 4} runs each, interleaved",
+            "",
+            "A stream of 640 x 480 mono8 images for 10 s from `bench_dds stream` (RustDDS, best "
+            "effort); the recorder is `edge_servo record` or scripts/bench_record.py (rclpy, "
+            "raw=True, rosbags' Writer, rosbag2 version 9 on MCAP). CPU: the recorder "
+            "process's user and system time while the stream ran; medians (range) over the runs.",
+            "",
+            "| stream | recorder | recorded of sent, median (range) | CPU [s] per 1000 images "
+            "| / edge_servo | written [MB/s] |",
+            "|---|---|---|---|---|---|",
+        ]
+        summary = {}
+        for rate in sorted({r["rate_hz"] for r in records}):
+            for recorder in ("edge_servo", "rosbags"):
+                runs = [r for r in records if r["rate_hz"] == rate and r["recorder"] == recorder]
+                share = [r["recorded"] / r["stream"]["sent"] for r in runs]
+                cpu = [r["cpu_s"] / max(r["recorded"], 1) * 1e3 for r in runs]
+                mbs = [r["bag_bytes"] / r["stream"]["seconds"] / 1e6 for r in runs]
+                summary[(rate, recorder)] = (share, cpu, mbs)
+            for recorder in ("edge_servo", "rosbags"):
+                share, cpu, mbs = summary[(rate, recorder)]
+                ours = statistics.median(summary[(rate, "edge_servo")][1])
+                md.append(
+                    f"| {rate:g} Hz, {rate * 0.3072:.0f} MB/s | {recorder} | "
+                    f"{statistics.median(share):.3f} ({min(share):.3f} to {max(share):.3f}) | "
+                    f"{statistics.median(cpu):.2f} ({min(cpu):.2f} to {max(cpu):.2f}) | "
+                    f"{statistics.median(cpu) / ours:.2f} | {statistics.median(mbs):.1f} |"
+                )
     pathlib.Path(out_md).write_text("\n".join(md) + "\n")
     pathlib.Path(out_json).write_text(json.dumps(
-        {"machine": meta, "edge_extraction": edges, "smoothing": smooth, "simulate_bag": sims},
+        {"machine": meta, "edge_extraction": edges, "smoothing": smooth, "dds": dds,
+         "simulate_bag": sims, "record": records},
         indent=1))
     print("\n".join(md))
 
