@@ -1,5 +1,5 @@
 use std::{
-  collections::{btree_map::Entry, BTreeMap},
+  collections::BTreeMap,
   fmt, iter,
 };
 
@@ -44,9 +44,19 @@ impl AssemblyBuffer {
       error!("Cannot create AssemblyBuffer: fragment_size={fragment_size} data_size={data_size}");
       return None;
     }
+    // The sample size is what the DATAFRAG claims: anyone who can send one datagram to the
+    // reader's port could otherwise make it allocate (and, zeroed, touch) up to 4 GiB.
+    if data_size > MAX_ASSEMBLY_BYTES {
+      error!(
+        "Cannot create AssemblyBuffer: data_size={data_size} is above the limit of \
+         {MAX_ASSEMBLY_BYTES} bytes"
+      );
+      return None;
+    }
 
-    let mut buffer_bytes = BytesMut::with_capacity(data_size);
-    buffer_bytes.resize(data_size, 0);
+    // Zeroed by the allocator (calloc): the pages of fragments not yet received are not
+    // touched, so a sample that never completes costs what arrived of it, not its full size.
+    let buffer_bytes = BytesMut::zeroed(data_size);
 
     let fragment_count = usize::from(datafrag.total_number_of_fragments());
     if fragment_count == 0 {
@@ -185,11 +195,21 @@ impl AssemblyBuffer {
 // under best effort is lost anyway and under reliable will be re-requested.
 const MAX_ASSEMBLY_BUFFERS: usize = 128;
 
+// The most bytes of incomplete samples one assembler keeps, and so the largest fragmented
+// sample it accepts (a 4K RGB image is 25 MB). Without it the sample size a DATAFRAG claims
+// (32 bits) was allocated as given: a mutated fragment made a reader allocate 4 GiB per
+// sequence number, up to MAX_ASSEMBLY_BUFFERS of them (the kernel's OOM killer ended the
+// process). When a new sample would exceed it, buffers are evicted as for
+// MAX_ASSEMBLY_BUFFERS.
+pub(crate) const MAX_ASSEMBLY_BYTES: usize = 256 * 1024 * 1024;
+
 // Assembles fragments from a single (remote) Writer
 // So there is only one sequence of SNs
 pub(crate) struct FragmentAssembler {
   fragment_size: u16, // number of bytes per fragment. Each writer must select one constant value.
   assembly_buffers: BTreeMap<SequenceNumber, AssemblyBuffer>,
+  // The sum of the buffers' sizes, at most MAX_ASSEMBLY_BYTES.
+  assembly_bytes: usize,
   // Whether the owning reader is Reliable. This decides which buffer to drop
   // when `MAX_ASSEMBLY_BUFFERS` is exceeded (see `new_datafrag`).
   reliable: bool,
@@ -209,6 +229,7 @@ impl FragmentAssembler {
     Self {
       fragment_size,
       assembly_buffers: BTreeMap::new(),
+      assembly_bytes: 0,
       reliable,
     }
   }
@@ -223,15 +244,19 @@ impl FragmentAssembler {
     let frag_size = self.fragment_size;
 
     let sn = datafrag.writer_sn;
-    match self.assembly_buffers.entry(sn) {
-      Entry::Vacant(v) => {
-        let Some(buf) = AssemblyBuffer::new(datafrag) else {
-          error!("new_datafrag: failed to create AssemblyBuffer for {sn:?}");
-          return None;
-        };
-        v.insert(buf);
+    if !self.assembly_buffers.contains_key(&sn) {
+      let Some(buf) = AssemblyBuffer::new(datafrag) else {
+        error!("new_datafrag: failed to create AssemblyBuffer for {sn:?}");
+        return None;
+      };
+      // Room for it within MAX_ASSEMBLY_BYTES, evicting as below.
+      while self.assembly_bytes + buf.buffer_bytes.len() > MAX_ASSEMBLY_BYTES {
+        if self.evict().is_none() {
+          break;
+        }
       }
-      Entry::Occupied(_) => {}
+      self.assembly_bytes += buf.buffer_bytes.len();
+      self.assembly_buffers.insert(sn, buf);
     }
 
     let Some(assembly_buffer) = self.assembly_buffers.get_mut(&sn) else {
@@ -247,6 +272,7 @@ impl FragmentAssembler {
     if assembly_buffer.is_complete() {
       debug!("new_datafrag: COMPLETED FRAGMENT");
       if let Some(assembly_buffer) = self.assembly_buffers.remove(&writer_sn) {
+        self.assembly_bytes -= assembly_buffer.buffer_bytes.len();
         // Return what we have assembled.
         let serialized_data_or_key =
           SerializedPayload::from_bytes(&assembly_buffer.buffer_bytes.freeze()).map_or_else(
@@ -284,12 +310,7 @@ impl FragmentAssembler {
       //    lost anyway. Evict the OLDEST (lowest SN) to free room for newer samples
       //    that may still complete.
       while self.assembly_buffers.len() > MAX_ASSEMBLY_BUFFERS {
-        let evicted = if self.reliable {
-          self.assembly_buffers.pop_last()
-        } else {
-          self.assembly_buffers.pop_first()
-        };
-        if evicted.is_none() {
+        if self.evict().is_none() {
           break;
         }
       }
@@ -297,14 +318,29 @@ impl FragmentAssembler {
     }
   }
 
+  /// Drops one incomplete buffer by the policy above (reliable: the newest, best effort: the
+  /// oldest), keeping `assembly_bytes`.
+  fn evict(&mut self) -> Option<SequenceNumber> {
+    let (sn, evicted) = if self.reliable {
+      self.assembly_buffers.pop_last()?
+    } else {
+      self.assembly_buffers.pop_first()?
+    };
+    self.assembly_bytes -= evicted.buffer_bytes.len();
+    Some(sn)
+  }
+
   pub fn garbage_collect_before(&mut self, expire_before: Timestamp) {
+    let mut dropped = 0;
     self.assembly_buffers.retain(|sn, ab| {
       let retain = ab.modified_time >= expire_before;
       if !retain {
         info!("AssemblyBuffer dropping {sn:?}");
+        dropped += ab.buffer_bytes.len();
       }
       retain
     });
+    self.assembly_bytes -= dropped;
   }
 
   // pub fn partially_received_sequence_numbers_iterator(&self) -> Box<dyn
@@ -409,6 +445,33 @@ mod tests {
     let mut ab = AssemblyBuffer::new(&bad).expect("buffer for valid data_size");
     assert!(!ab.insert_frags(&bad, frag_size));
     assert!(!ab.is_complete());
+  }
+
+  // A DATAFRAG may claim any 32-bit sample size: above MAX_ASSEMBLY_BYTES it is refused, and
+  // the buffers of incomplete samples never add up to more than that.
+  #[test]
+  fn claimed_sample_sizes_are_bounded() {
+    use enumflags2::BitFlags;
+
+    use super::{FragmentAssembler, MAX_ASSEMBLY_BYTES};
+    use crate::messages::submessages::submessages::DATAFRAG_Flags;
+
+    let frag_size = 1024u16;
+    let huge = datafrag(1, 1, frag_size, 4_191_795_888, vec![0u8; 1024]);
+    assert!(AssemblyBuffer::new(&huge).is_none());
+    let mut fa = FragmentAssembler::new(frag_size, false);
+    let flags = BitFlags::<DATAFRAG_Flags>::empty();
+    assert!(fa.new_datafrag(&huge, flags).is_none());
+    assert_eq!(fa.assembly_bytes, 0);
+    // 100 MB samples, one fragment of each: at most two kept.
+    for sn in 1..=10 {
+      let mut part = datafrag(1, 1, frag_size, 100_000_000, vec![0u8; 1024]);
+      part.writer_sn = crate::structure::sequence_number::SequenceNumber::from(sn);
+      assert!(fa.new_datafrag(&part, flags).is_none());
+      assert!(fa.assembly_bytes <= MAX_ASSEMBLY_BYTES);
+      assert_eq!(fa.assembly_bytes, 100_000_000 * fa.assembly_buffers.len());
+    }
+    assert_eq!(fa.assembly_buffers.len(), 2);
   }
 
   #[test]

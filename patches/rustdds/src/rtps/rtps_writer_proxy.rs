@@ -1,5 +1,8 @@
 use core::ops::Bound::{Included, Unbounded};
-use std::{cmp::max, collections::BTreeMap};
+use std::{
+  cmp::{max, min},
+  collections::BTreeMap,
+};
 
 #[allow(unused_imports)]
 use log::{debug, error, info, trace, warn};
@@ -77,6 +80,9 @@ pub(crate) struct RtpsWriterProxy {
   last_received_timestamp: Timestamp,
 }
 
+/// Sequence numbers one ACKNACK's bitmap can name from its base (RTPS 2.5, 9.4.2.6).
+const ACKNACK_WINDOW: i64 = 256;
+
 impl RtpsWriterProxy {
   pub fn new(
     remote_writer_guid: GUID,
@@ -132,7 +138,8 @@ impl RtpsWriterProxy {
     self.ack_base == SequenceNumber::new(0) && self.changes.is_empty()
   }
 
-  // Given an availability range from a HEARTBEAT, find out what we are missing.
+  // Given an availability range from a HEARTBEAT, find out what we are missing: at most the
+  // window of one ACKNACK from the first missing sequence number.
   //
   // Note: Heartbeat gives bounds only. Some samples within that range may
   // have been received already, or not really available, i.e. there may be GAPs
@@ -174,8 +181,17 @@ impl RtpsWriterProxy {
     let mut known_iter = known.iter();
     let mut known_head = known_iter.next();
 
-    // Iterate over all SequenceNumbers (indices) in the advertised range.
+    // Iterate over the SequenceNumbers (indices) in the advertised range, up to the window of
+    // one ACKNACK from the first missing one (its bitmap holds 256): the range is what the
+    // HEARTBEAT claims, up to 2^63 long, and listing all of it made one datagram allocate 8 GiB
+    // (or loop for ever).
     for s in relevant_interval {
+      if missing_seqnums
+        .first()
+        .is_some_and(|first: &SequenceNumber| s >= first.saturating_plus(ACKNACK_WINDOW))
+      {
+        break;
+      }
       match known_head {
         None => missing_seqnums.push(s), // no known changes left => s is missing
         Some(known_sn) => {
@@ -281,10 +297,15 @@ impl RtpsWriterProxy {
         self.ack_base, remove_from, remove_until_before, self.remote_writer_guid
       );
     } else {
-      // TODO: This potentially generates a very large BTreeMap
-      for na in
-        SequenceNumber::range_inclusive(remove_from, remove_until_before - SequenceNumber::new(1))
-      {
+      // The range is what the GAP claims, up to 2^63 long: at most MAX_TRACKED_CHANGES_PER_WRITER
+      // markers are inserted (the map's cap, enforced below anyway), the rest of the range is
+      // left as it was (a writer's next GAP or HEARTBEAT says it again). Inserting all of it
+      // made one datagram grow the map without bound.
+      let end = min(
+        remove_until_before,
+        remove_from.saturating_plus(MAX_TRACKED_CHANGES_PER_WRITER as i64),
+      );
+      for na in SequenceNumber::range_inclusive(remove_from, end - SequenceNumber::new(1)) {
         self.changes.insert(na, None);
       }
       self.enforce_change_map_cap();
@@ -452,5 +473,24 @@ mod bounded_map_tests {
       MAX_TRACKED_CHANGES_PER_WRITER,
       wp.tracked_changes_count()
     );
+  }
+
+  // A HEARTBEAT or GAP may claim any range of sequence numbers, up to 2^63 long: what one
+  // makes the reader list or keep is bounded (found by tests/rtps_wire_fuzz.rs of edge_servo:
+  // the list of a HEARTBEAT's missing sequence numbers allocated 8 GiB).
+  #[test]
+  fn claimed_ranges_are_bounded() {
+    let mut wp = test_proxy();
+    wp.received_changes_add(SequenceNumber::new(1), Timestamp::INVALID);
+    let missing = wp.missing_seqnums(SequenceNumber::new(1), SequenceNumber::new(i64::MAX));
+    assert_eq!(missing.len(), ACKNACK_WINDOW as usize);
+    assert_eq!(missing[0], SequenceNumber::new(2));
+    // A GAP from beyond ack_base to the end of the sequence numbers.
+    wp.irrelevant_changes_range(SequenceNumber::new(10), SequenceNumber::new(i64::MAX));
+    assert!(wp.tracked_changes_count() <= MAX_TRACKED_CHANGES_PER_WRITER);
+    let near_end = SequenceNumber::new(i64::MAX - 3);
+    wp.irrelevant_changes_range(near_end, SequenceNumber::new(i64::MAX));
+    assert!(wp.tracked_changes_count() <= MAX_TRACKED_CHANGES_PER_WRITER);
+    let _ = wp.missing_seqnums(near_end, SequenceNumber::new(i64::MAX));
   }
 }

@@ -52,6 +52,12 @@ impl SequenceNumber {
     self.plus_1()
   }
 
+  /// `self + n`, at most the largest sequence number: for bounds computed from what a remote
+  /// participant claims (a received sequence number can be anything up to 2^63 - 1).
+  pub fn saturating_plus(&self, n: i64) -> SequenceNumber {
+    SequenceNumber(self.0.saturating_add(n))
+  }
+
   pub fn from_high_low(high: i32, low: u32) -> Self {
     Self(((high as i64) << 32) + (low as i64))
   }
@@ -124,7 +130,13 @@ impl Iterator for SequenceNumberRange {
       None
     } else {
       let b = self.begin;
-      self.begin = b + SequenceNumber::new(1);
+      match b.0.checked_add(1) {
+        Some(next) => self.begin = SequenceNumber(next),
+        // The last sequence number there is: `b + 1` wrapped to the most negative one (release)
+        // or panicked (debug), and a range ending at i64::MAX, as a HEARTBEAT may claim,
+        // never ended.
+        None => self.end = SequenceNumber(b.0 - 1),
+      }
       Some(b)
     }
   }

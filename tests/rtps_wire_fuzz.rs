@@ -1,0 +1,606 @@
+//! Mutated RTPS on the live nodes' ports while the whole cell runs (issue 15, "on the wire"):
+//! the datagrams captured between the cell and rclpy (`fuzz/corpus/rtps_messages`, written by
+//! `scripts/fuzz-capture.sh`) are mutated and sent from 127.0.0.1 to the nodes' unicast ports
+//! (those their readers announce, and the whole port range of the domain) and to the domain's
+//! multicast ports. Many are made to look like they come from the cell's own writers: the RTPS
+//! header carries the GUID prefix of a live participant and the submessage the entity ids of a
+//! live writer and reader, as discovered by this test's own participant, so they reach a
+//! matched reader's state (sequence numbers, fragment reassembly, heartbeats and gaps), not only
+//! the parser. Mutated: submessage lengths, DATA_FRAG's fragment numbers, sizes and sample
+//! size, sequence numbers (DATA, HEARTBEAT, GAP, ACKNACK), parameter lists of discovery data,
+//! GUIDs, and bytes at random, with truncations.
+//!
+//! What must hold: every node stays alive with every RustDDS thread it had and under 1 GB of
+//! peak memory, and the cell keeps commanding: in every second of the run, and after it.
+//!
+//! `EDGE_SERVO_WIRE_FUZZ_SECONDS` (default 40) and `EDGE_SERVO_WIRE_FUZZ_SEED` (default: from
+//! the clock, printed) for longer or repeated runs; the rate is about 2000 datagrams a second.
+
+mod common;
+
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::time::{Duration, Instant};
+
+use common::cell::{fresh_domain, Cell, NODES};
+use edge_servo::bag::BagReader;
+use edge_servo::ros::topics::{cell_topic, COMMANDS};
+use edge_servo::tools::record::Recorder;
+use ros2_client::dds::rustdds::RTPSEntity;
+
+/// splitmix64: the mutations must replay from a printed seed; `rand`'s generators would do as
+/// well, this keeps the test's stream fixed across rand versions.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+    fn chance(&mut self, percent: u64) -> bool {
+        self.next() % 100 < percent
+    }
+}
+
+/// The builtin writers whose DATA carries the discovery payloads of the corpus (kind 0 to 3:
+/// participant, publications, subscriptions, topics).
+const BUILTIN_WRITERS: [[u8; 4]; 4] = [
+    [0x00, 0x01, 0x00, 0xc2],
+    [0x00, 0x00, 0x03, 0xc2],
+    [0x00, 0x00, 0x04, 0xc2],
+    [0x00, 0x00, 0x02, 0xc2],
+];
+
+/// A datagram with one little-endian DATA submessage of `payload` (with its encapsulation).
+fn data_datagram(prefix: [u8; 12], writer: [u8; 4], sn: u32, payload: &[u8]) -> Vec<u8> {
+    let mut d = b"RTPS\x02\x04\x01\x12".to_vec();
+    d.extend_from_slice(&prefix);
+    d.extend_from_slice(&[0x15, 0x05]); // DATA, E and D
+    d.extend_from_slice(&((20 + payload.len()) as u16).to_le_bytes());
+    d.extend_from_slice(&[0, 0, 16, 0]); // extraFlags, octetsToInlineQos
+    d.extend_from_slice(&[0, 0, 0, 0]); // readerId UNKNOWN
+    d.extend_from_slice(&writer);
+    d.extend_from_slice(&0i32.to_le_bytes());
+    d.extend_from_slice(&sn.to_le_bytes());
+    d.extend_from_slice(payload);
+    d
+}
+
+/// The corpus as datagrams.
+fn corpus() -> Vec<Vec<u8>> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/rtps_messages");
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let bytes = std::fs::read(entry.unwrap().path()).unwrap();
+        let Some((&kind, rest)) = bytes.split_first() else {
+            continue;
+        };
+        if kind < 4 {
+            out.push(data_datagram(
+                [7; 12],
+                BUILTIN_WRITERS[kind as usize],
+                1,
+                rest,
+            ));
+        } else if rest.len() >= 20 && rest.starts_with(b"RTPS") {
+            out.push(rest.to_vec());
+        }
+    }
+    assert!(
+        out.len() >= 40,
+        "{}: {} datagrams",
+        dir.display(),
+        out.len()
+    );
+    out
+}
+
+/// A submessage of a datagram: (offset of its header, id, little endian, body start, body end).
+fn submessages(d: &[u8]) -> Vec<(usize, u8, bool, usize, usize)> {
+    let mut out = Vec::new();
+    let mut off = 20;
+    while off + 4 <= d.len() {
+        let (id, le) = (d[off], d[off + 1] & 1 == 1);
+        let raw = [d[off + 2], d[off + 3]];
+        let len = if le {
+            u16::from_le_bytes(raw)
+        } else {
+            u16::from_be_bytes(raw)
+        } as usize;
+        let start = off + 4;
+        let end = if len == 0 {
+            d.len()
+        } else {
+            (start + len).min(d.len())
+        };
+        out.push((off, id, le, start, end));
+        if len == 0 {
+            break;
+        }
+        off = start + len;
+    }
+    out
+}
+
+fn put(d: &mut [u8], at: usize, bytes: &[u8]) {
+    if at + bytes.len() <= d.len() {
+        d[at..at + bytes.len()].copy_from_slice(bytes);
+    }
+}
+
+fn put_u32(d: &mut [u8], at: usize, v: u32, le: bool) {
+    put(d, at, &if le { v.to_le_bytes() } else { v.to_be_bytes() });
+}
+
+/// A sequence number worth trying: around the live ones, far beyond them, or invalid.
+fn sequence_number(rng: &mut Rng) -> (u32, u32) {
+    match rng.below(6) {
+        0 => (0, 0),
+        1 => (0, rng.below(64) as u32),
+        2 => (0, rng.next() as u32),
+        3 => (0x7fff_ffff, 0xffff_ffff),
+        4 => (0xffff_ffff, rng.next() as u32), // negative
+        _ => (rng.next() as u32, rng.next() as u32),
+    }
+}
+
+/// The cell as this test's participant discovered it.
+struct Live {
+    /// (GUID prefix, entity id) of the cell's writers and readers.
+    writers: Vec<([u8; 12], [u8; 4])>,
+    readers: Vec<([u8; 12], [u8; 4], Vec<SocketAddrV4>)>,
+    /// UDP ports to spray: the domain's whole range, from the port base.
+    ports: Vec<u16>,
+    multicast: Vec<SocketAddrV4>,
+}
+
+fn split(guid: [u8; 16]) -> ([u8; 12], [u8; 4]) {
+    let mut prefix = [0; 12];
+    prefix.copy_from_slice(&guid[..12]);
+    let mut entity = [0; 4];
+    entity.copy_from_slice(&guid[12..]);
+    (prefix, entity)
+}
+
+fn mutate(rng: &mut Rng, seed: &[u8], live: &Live) -> (Vec<u8>, SocketAddrV4) {
+    let mut d = seed.to_vec();
+    let localhost = |port| SocketAddrV4::new(Ipv4Addr::LOCALHOST, port);
+    let mut to = localhost(live.ports[rng.below(live.ports.len())]);
+    // Spoofed: from a live writer to a live reader's own port.
+    if rng.chance(60) && !live.writers.is_empty() && !live.readers.is_empty() {
+        let (wp, we) = live.writers[rng.below(live.writers.len())];
+        let (rp, re, addrs) = &live.readers[rng.below(live.readers.len())];
+        let acknack = submessages(&d).iter().any(|s| s.1 == 0x06);
+        put(&mut d, 8, if acknack { rp } else { &wp });
+        for (_, id, _, body, _) in submessages(&d) {
+            let reader = if rng.chance(50) { *re } else { [0; 4] };
+            match id {
+                // DATA, DATA_FRAG: readerId at +4, writerId at +8.
+                0x15 | 0x16 => {
+                    put(&mut d, body + 4, &reader);
+                    put(&mut d, body + 8, &we);
+                }
+                // HEARTBEAT, GAP, ACKNACK: readerId, then writerId.
+                0x06..=0x08 => {
+                    put(&mut d, body, &reader);
+                    put(&mut d, body + 4, &we);
+                }
+                _ => {}
+            }
+        }
+        if let Some(a) = addrs.get(rng.below(addrs.len())) {
+            to = localhost(a.port());
+        }
+    } else if rng.chance(25) {
+        to = live.multicast[rng.below(live.multicast.len())];
+    }
+    for _ in 0..1 + rng.below(3) {
+        let subs = submessages(&d);
+        let Some(&(off, id, le, body, end)) = subs.get(rng.below(subs.len())) else {
+            break;
+        };
+        match rng.below(7) {
+            // The submessage's length.
+            0 => {
+                let len = (end - body) as i64;
+                let new = match rng.below(4) {
+                    0 => 0,
+                    1 => 0xffff,
+                    2 => (len + rng.below(17) as i64 - 8).clamp(0, 0xffff),
+                    _ => rng.below(0x10000) as i64,
+                } as u16;
+                put(
+                    &mut d,
+                    off + 2,
+                    &if le {
+                        new.to_le_bytes()
+                    } else {
+                        new.to_be_bytes()
+                    },
+                );
+            }
+            // DATA_FRAG: fragment number, fragments in it, fragment size, sample size.
+            1 if id == 0x16 => {
+                let at = body + 20;
+                match rng.below(4) {
+                    0 => put_u32(
+                        &mut d,
+                        at,
+                        [0, 1, u32::MAX, rng.next() as u32][rng.below(4)],
+                        le,
+                    ),
+                    1 => put(&mut d, at + 4, &[rng.next() as u8, rng.next() as u8]),
+                    2 => put(
+                        &mut d,
+                        at + 6,
+                        &[[0, 0], [1, 0], [0xff, 0xff]][rng.below(3)],
+                    ),
+                    _ => put_u32(
+                        &mut d,
+                        at + 8,
+                        [0, 1, u32::MAX, rng.next() as u32][rng.below(4)],
+                        le,
+                    ),
+                }
+            }
+            // Sequence numbers: DATA's and DATA_FRAG's writerSN, HEARTBEAT's first and last,
+            // GAP's start and list base, ACKNACK's bitmap base.
+            2 => {
+                let at = match id {
+                    0x15 | 0x16 => body + 12,
+                    0x06..=0x08 => body + 8 + 8 * rng.below(2),
+                    _ => body + 4 * rng.below(4),
+                };
+                let (high, low) = sequence_number(rng);
+                put_u32(&mut d, at, high, le);
+                put_u32(&mut d, at + 4, low, le);
+            }
+            // A parameter of a parameter list (discovery data, inline QoS): its id or length.
+            3 if id == 0x15 && end > body + 28 => {
+                let mut p = body + 24; // the payload's first parameter, after the encapsulation
+                for _ in 0..rng.below(8) {
+                    let len = u16::from_le_bytes([d[p + 2], d[p + 3]]) as usize;
+                    if p + 4 + len + 4 > end {
+                        break;
+                    }
+                    p += 4 + len;
+                }
+                let field = if rng.chance(50) { p } else { p + 2 };
+                put(&mut d, field, &[rng.next() as u8, rng.next() as u8]);
+            }
+            // GUIDs: the header's prefix, or an entity id.
+            4 => {
+                let at = if rng.chance(50) {
+                    8 + rng.below(12)
+                } else {
+                    body + 4 * rng.below(3)
+                };
+                put(&mut d, at, &[rng.next() as u8]);
+            }
+            // Truncated, or something appended.
+            5 => {
+                if rng.chance(50) {
+                    d.truncate(rng.below(d.len() + 1));
+                } else {
+                    d.extend((0..rng.below(64)).map(|_| rng.next() as u8));
+                }
+            }
+            // Bytes at random.
+            _ => {
+                for _ in 0..1 + rng.below(8) {
+                    let at = rng.below(d.len());
+                    d[at] = rng.next() as u8;
+                }
+            }
+        }
+    }
+    (d, to)
+}
+
+/// The cell's endpoints, as a participant of our own discovers them (kept: dropping it would
+/// leave the graph).
+fn discover(domain: u16) -> (ros2_client::dds::Context, Live) {
+    let ctx = edge_servo::ros::node::make_context().unwrap();
+    let participant = ctx.domain_participant();
+    let own = split(participant.guid().to_bytes()).0;
+    let mut live = Live {
+        writers: Vec::new(),
+        readers: Vec::new(),
+        ports: (0..60).map(|p| 7400 + 250 * domain + p).collect(),
+        multicast: [0, 1]
+            .iter()
+            .map(|p| SocketAddrV4::new(Ipv4Addr::new(239, 255, 0, 1), 7400 + 250 * domain + p))
+            .collect(),
+    };
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(10) {
+        live.writers = participant
+            .discovered_writers()
+            .iter()
+            .map(|w| split(w.writer_proxy.remote_writer_guid.to_bytes()))
+            .filter(|(p, _)| *p != own)
+            .collect();
+        live.readers = participant
+            .discovered_readers()
+            .iter()
+            .map(|r| {
+                let (p, e) = split(r.reader_proxy.remote_reader_guid.to_bytes());
+                let addrs = r
+                    .reader_proxy
+                    .unicast_locator_list
+                    .iter()
+                    .filter_map(|l| match SocketAddr::from(*l) {
+                        SocketAddr::V4(a) if a.port() != 0 => Some(a),
+                        _ => None,
+                    })
+                    .collect();
+                (p, e, addrs)
+            })
+            .filter(|(p, _, _)| *p != own)
+            .collect();
+        if live.writers.len() >= 8 && live.readers.len() >= 8 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    println!(
+        "discovered {} writers and {} readers of the cell",
+        live.writers.len(),
+        live.readers.len()
+    );
+    assert!(
+        live.writers.len() >= 8 && live.readers.len() >= 8,
+        "too little of the cell discovered"
+    );
+    (ctx, live)
+}
+
+/// The cell on a domain of its own, commanding, with a recorder of its commands in `dir/bag`.
+fn start_cell() -> (u16, Cell, Recorder, tempfile::TempDir) {
+    let domain = fresh_domain();
+    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
+    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    let dir = tempfile::tempdir().unwrap();
+    let recorder =
+        Recorder::start(&dir.path().join("bag"), &[*cell_topic(COMMANDS).unwrap()]).unwrap();
+    let mut cell = Cell::new(domain);
+    for node in NODES {
+        cell.start(node, &[]);
+    }
+    let up = Instant::now();
+    while recorder.messages() < 200 {
+        assert!(
+            up.elapsed() < Duration::from_secs(30),
+            "the cell did not come up"
+        );
+        assert!(cell.exited().is_empty(), "{:?}", cell.exited());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    (domain, cell, recorder, dir)
+}
+
+/// Every node's peak memory below `limit_mb`: a node's own is 30 to 200 MB; a fragment claiming
+/// a 4 GiB sample once made RustDDS allocate it, and a HEARTBEAT's range 8 GiB
+/// (patches/rustdds/README.md).
+fn check_peak_memory(cell: &Cell, limit_mb: u64, what: &str) {
+    for node in NODES {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", cell.pid(node))).unwrap();
+        let peak_kb: u64 = status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmHWM:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .unwrap();
+        println!("{node}: peak resident {} MB", peak_kb / 1024);
+        assert!(
+            peak_kb < limit_mb * 1024,
+            "{node} peaked at {} MB ({what})",
+            peak_kb / 1024
+        );
+    }
+}
+
+/// A datagram of one little-endian submessage `id` with `body`, from `prefix`.
+fn datagram(prefix: &[u8; 12], id: u8, flags: u8, body: &[u8]) -> Vec<u8> {
+    let mut d = b"RTPS\x02\x04\x01\x12".to_vec();
+    d.extend_from_slice(prefix);
+    d.extend_from_slice(&[id, flags | 1]);
+    d.extend_from_slice(&(body.len() as u16).to_le_bytes());
+    d.extend_from_slice(body);
+    d
+}
+
+fn sn(high: u32, low: u32) -> [u8; 8] {
+    let mut b = [0; 8];
+    b[..4].copy_from_slice(&high.to_le_bytes());
+    b[4..].copy_from_slice(&low.to_le_bytes());
+    b
+}
+
+/// The claims the wire fuzzer found, each from every live writer to every live reader: a
+/// DATA_FRAG of a 4 GiB sample (for 20 sequence numbers), a HEARTBEAT of sequence numbers 1
+/// to 2^63 - 1, and a GAP from beyond what was received to the last sequence number. Before
+/// the fixes in patches/rustdds the first made the reader allocate 4 GiB per sequence number
+/// and the second 8 GiB (the kernel ended the node), the third grew a map without bound.
+#[test]
+fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
+    let (_domain, mut cell, recorder, dir) = start_cell();
+    let (ctx, live) = discover(cell.domain);
+    let threads: Vec<Vec<String>> = NODES.iter().map(|n| cell.threads(n)).collect();
+    let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
+    let mut sent = 0;
+    for (wp, we) in &live.writers {
+        for (_, re, addrs) in &live.readers {
+            let Some(to) = addrs.first() else { continue };
+            let to = SocketAddrV4::new(Ipv4Addr::LOCALHOST, to.port());
+            let mut messages = Vec::new();
+            for k in 0..20u32 {
+                let mut body = vec![0, 0, 28, 0];
+                body.extend_from_slice(re);
+                body.extend_from_slice(we);
+                body.extend_from_slice(&sn(0, 1_000_000 + k));
+                body.extend_from_slice(&1u32.to_le_bytes()); // fragmentStartingNum
+                body.extend_from_slice(&1u16.to_le_bytes()); // fragmentsInSubmessage
+                body.extend_from_slice(&1024u16.to_le_bytes()); // fragmentSize
+                body.extend_from_slice(&4_191_795_888u32.to_le_bytes()); // sampleSize
+                body.extend_from_slice(&[0x5a; 1024]);
+                messages.push(datagram(wp, 0x16, 0, &body));
+            }
+            let mut heartbeat = re.to_vec();
+            heartbeat.extend_from_slice(we);
+            heartbeat.extend_from_slice(&sn(0, 1));
+            heartbeat.extend_from_slice(&sn(0x7fff_ffff, 0xffff_ffff));
+            heartbeat.extend_from_slice(&0x7fff_fff0u32.to_le_bytes());
+            messages.push(datagram(wp, 0x07, 0, &heartbeat));
+            let mut gap = re.to_vec();
+            gap.extend_from_slice(we);
+            gap.extend_from_slice(&sn(0, 2_000_000));
+            gap.extend_from_slice(&sn(0x7fff_ffff, 0xffff_ffff));
+            gap.extend_from_slice(&0u32.to_le_bytes()); // numBits
+            messages.push(datagram(wp, 0x08, 0, &gap));
+            for m in messages {
+                socket.send_to(&m, to).unwrap();
+                sent += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    println!("sent {sent} crafted datagrams");
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(cell.exited().is_empty(), "{:?}", cell.exited());
+    for (node, before) in NODES.iter().zip(&threads) {
+        assert_eq!(
+            &cell.threads(node),
+            before,
+            "{node}: {}",
+            cell.log_tail(node)
+        );
+    }
+    // Without the fixes: 700 MB each within these 3 s, and the run did not end.
+    check_peak_memory(&cell, 400, "after the crafted claims");
+    let end = ns_now();
+    drop(ctx);
+    let exits = cell.stop();
+    recorder.finish().unwrap();
+    let reader = BagReader::open(dir.path().join("bag")).unwrap();
+    let after = reader
+        .messages()
+        .filter(|m| {
+            m.as_ref()
+                .is_ok_and(|m| m.log_time_ns + 1_000_000_000 > end)
+        })
+        .count();
+    assert!(after > 60, "{after} commands in the last second");
+    for (node, code) in exits {
+        assert_eq!(code, Some(0), "{node} did not exit cleanly");
+    }
+}
+
+fn ns_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+#[test]
+fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_no_command() {
+    let seconds: u64 = std::env::var("EDGE_SERVO_WIRE_FUZZ_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(40);
+    let seed: u64 = std::env::var("EDGE_SERVO_WIRE_FUZZ_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(ns_now);
+    println!("seed {seed} (EDGE_SERVO_WIRE_FUZZ_SEED), {seconds} s");
+    let corpus = corpus();
+    let (domain, mut cell, recorder, dir) = start_cell();
+    let bag = dir.path().join("bag");
+
+    let (ctx, live) = discover(domain);
+    let threads: Vec<Vec<String>> = NODES.iter().map(|n| cell.threads(n)).collect();
+
+    let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
+    socket.set_multicast_loop_v4(true).unwrap();
+    let mut rng = Rng(seed);
+    let (mut sent, mut refused) = (0u64, 0u64);
+    let fuzz_from = ns_now();
+    let start = Instant::now();
+    let mut next_check = Duration::from_secs(1);
+    while start.elapsed() < Duration::from_secs(seconds) {
+        for _ in 0..20 {
+            let seed = &corpus[rng.below(corpus.len())];
+            let (d, to) = mutate(&mut rng, seed, &live);
+            match socket.send_to(&d, to) {
+                Ok(_) => sent += 1,
+                Err(_) => refused += 1,
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
+        if start.elapsed() >= next_check {
+            next_check += Duration::from_secs(1);
+            assert!(
+                cell.exited().is_empty(),
+                "a node exited under fuzzing (seed {seed}): {:?}",
+                cell.exited()
+            );
+        }
+    }
+    let fuzz_to = ns_now();
+    println!(
+        "sent {sent} mutated datagrams in {:.1} s ({refused} refused by the socket)",
+        start.elapsed().as_secs_f64()
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let end = ns_now();
+    for (node, before) in NODES.iter().zip(&threads) {
+        let after = cell.threads(node);
+        assert_eq!(
+            &after,
+            before,
+            "{node} lost threads under fuzzing (seed {seed}); its log:\n{}",
+            cell.log_tail(node)
+        );
+    }
+    check_peak_memory(&cell, 1024, &format!("seed {seed}"));
+    drop(ctx);
+    let exits = cell.stop();
+    recorder.finish().unwrap();
+
+    // Commands in every second of the fuzzing, and in the second after it.
+    let reader = BagReader::open(&bag).unwrap();
+    let bins = (fuzz_to - fuzz_from) / 1_000_000_000;
+    let mut per_second = vec![0u32; bins as usize + 1];
+    let mut after = 0;
+    for m in reader.messages() {
+        let m = m.unwrap();
+        if m.log_time_ns >= fuzz_from && m.log_time_ns < fuzz_from + bins * 1_000_000_000 {
+            per_second[((m.log_time_ns - fuzz_from) / 1_000_000_000) as usize] += 1;
+        }
+        if m.log_time_ns + 1_000_000_000 > end {
+            after += 1;
+        }
+    }
+    per_second.truncate(bins as usize);
+    println!(
+        "commands per second under fuzzing: {per_second:?}; in the last second after: {after}"
+    );
+    // 83 cycles a second: at least half of them in every second.
+    let worst = per_second.iter().copied().min().unwrap_or(0);
+    assert!(
+        worst >= 40,
+        "the cell stopped commanding under fuzzing (seed {seed}): {per_second:?}"
+    );
+    assert!(
+        after > 60,
+        "{after} commands in the last second (seed {seed})"
+    );
+    for (node, code) in exits {
+        assert_eq!(code, Some(0), "{node} did not exit cleanly (seed {seed})");
+    }
+}
