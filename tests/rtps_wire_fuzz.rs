@@ -2,19 +2,22 @@
 //! the datagrams captured between the cell and rclpy (`fuzz/corpus/rtps_messages`, written by
 //! `scripts/fuzz-capture.sh`) are mutated and sent from 127.0.0.1 to the nodes' unicast ports
 //! (those their readers announce, and the whole port range of the domain) and to the domain's
-//! multicast ports. Many are made to look like they come from the cell's own writers: the RTPS
-//! header carries the GUID prefix of a live participant and the submessage the entity ids of a
-//! live writer and reader, as discovered by this test's own participant, so they reach a
-//! matched reader's state (sequence numbers, fragment reassembly, heartbeats and gaps), not only
-//! the parser. Mutated: submessage lengths, DATA_FRAG's fragment numbers, sizes and sample
+//! multicast ports. Mutated: submessage lengths, DATA_FRAG's fragment numbers, sizes and sample
 //! size, sequence numbers (DATA, HEARTBEAT, GAP, ACKNACK), parameter lists of discovery data,
 //! GUIDs, and bytes at random, with truncations.
 //!
-//! What must hold: every node stays alive with every RustDDS thread it had and under 1 GB of
-//! peak memory, and the cell keeps commanding: in every second of the run, and after it.
+//! Two phases on one running cell. First as a stranger (40 s): the cell must keep commanding in
+//! every second, and after. Then spoofed (20 s): many datagrams carry the GUID prefix of a live
+//! participant and the entity ids of a live writer and reader, as this test's own participant
+//! discovered them, so they reach a matched reader's state (sequence numbers, fragment
+//! reassembly, heartbeats and gaps), not only the parser. RTPS has no authentication, so a
+//! forged HEARTBEAT of a live writer desynchronises its readers and the cell may stop (the
+//! README's trust boundary); what must hold there is that no node dies, loses a RustDDS thread
+//! or grows past 1 GB.
 //!
-//! `EDGE_SERVO_WIRE_FUZZ_SECONDS` (default 40) and `EDGE_SERVO_WIRE_FUZZ_SEED` (default: from
-//! the clock, printed) for longer or repeated runs; the rate is about 2000 datagrams a second.
+//! `EDGE_SERVO_WIRE_FUZZ_SECONDS` (default 40), `EDGE_SERVO_WIRE_FUZZ_SPOOF_SECONDS` (20) and
+//! `EDGE_SERVO_WIRE_FUZZ_SEED` (default: from the clock, printed) for longer or repeated runs;
+//! the rate is about 2000 datagrams a second.
 
 mod common;
 
@@ -167,12 +170,12 @@ fn split(guid: [u8; 16]) -> ([u8; 12], [u8; 4]) {
     (prefix, entity)
 }
 
-fn mutate(rng: &mut Rng, seed: &[u8], live: &Live) -> (Vec<u8>, SocketAddrV4) {
+fn mutate(rng: &mut Rng, seed: &[u8], live: &Live, spoof: bool) -> (Vec<u8>, SocketAddrV4) {
     let mut d = seed.to_vec();
     let localhost = |port| SocketAddrV4::new(Ipv4Addr::LOCALHOST, port);
     let mut to = localhost(live.ports[rng.below(live.ports.len())]);
     // Spoofed: from a live writer to a live reader's own port.
-    if rng.chance(60) && !live.writers.is_empty() && !live.readers.is_empty() {
+    if spoof && rng.chance(60) && !live.writers.is_empty() && !live.readers.is_empty() {
         let (wp, we) = live.writers[rng.below(live.writers.len())];
         let (rp, re, addrs) = &live.readers[rng.below(live.readers.len())];
         let acknack = submessages(&d).iter().any(|s| s.1 == 0x06);
@@ -508,7 +511,7 @@ fn ns_now() -> u64 {
 }
 
 #[test]
-fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_no_command() {
+fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command() {
     let seconds: u64 = std::env::var("EDGE_SERVO_WIRE_FUZZ_SECONDS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -517,7 +520,14 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_no_command() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or_else(ns_now);
-    println!("seed {seed} (EDGE_SERVO_WIRE_FUZZ_SEED), {seconds} s");
+    let spoof_seconds: u64 = std::env::var("EDGE_SERVO_WIRE_FUZZ_SPOOF_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    println!(
+        "seed {seed} (EDGE_SERVO_WIRE_FUZZ_SEED), {seconds} s as a stranger, {spoof_seconds} s \
+         spoofed"
+    );
     let corpus = corpus();
     let (domain, mut cell, recorder, dir) = start_cell();
     let bag = dir.path().join("bag");
@@ -528,36 +538,52 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_no_command() {
     let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
     socket.set_multicast_loop_v4(true).unwrap();
     let mut rng = Rng(seed);
-    let (mut sent, mut refused) = (0u64, 0u64);
-    let fuzz_from = ns_now();
-    let start = Instant::now();
-    let mut next_check = Duration::from_secs(1);
-    while start.elapsed() < Duration::from_secs(seconds) {
-        for _ in 0..20 {
-            let seed = &corpus[rng.below(corpus.len())];
-            let (d, to) = mutate(&mut rng, seed, &live);
-            match socket.send_to(&d, to) {
-                Ok(_) => sent += 1,
-                Err(_) => refused += 1,
+    let mut fuzz = |seconds: u64, spoof: bool| {
+        let (mut sent, mut refused) = (0u64, 0u64);
+        let start = Instant::now();
+        let mut next_check = Duration::from_secs(1);
+        while start.elapsed() < Duration::from_secs(seconds) {
+            for _ in 0..20 {
+                let datagram = &corpus[rng.below(corpus.len())];
+                let (d, to) = mutate(&mut rng, datagram, &live, spoof);
+                match socket.send_to(&d, to) {
+                    Ok(_) => sent += 1,
+                    Err(_) => refused += 1,
+                }
+            }
+            std::thread::sleep(Duration::from_millis(10));
+            if start.elapsed() >= next_check {
+                next_check += Duration::from_secs(1);
+                assert!(
+                    cell.exited().is_empty(),
+                    "a node exited under fuzzing (seed {seed}, spoofed {spoof}): {:?}",
+                    cell.exited()
+                );
             }
         }
-        std::thread::sleep(Duration::from_millis(10));
-        if start.elapsed() >= next_check {
-            next_check += Duration::from_secs(1);
-            assert!(
-                cell.exited().is_empty(),
-                "a node exited under fuzzing (seed {seed}): {:?}",
-                cell.exited()
-            );
-        }
-    }
+        println!(
+            "sent {sent} mutated datagrams{} in {:.1} s ({refused} refused by the socket)",
+            if spoof {
+                ", many as the cell's own writers and readers,"
+            } else {
+                ""
+            },
+            start.elapsed().as_secs_f64()
+        );
+    };
+    // First as a stranger on the domain: the cell must go on as if nothing came.
+    let fuzz_from = ns_now();
+    fuzz(seconds, false);
     let fuzz_to = ns_now();
-    println!(
-        "sent {sent} mutated datagrams in {:.1} s ({refused} refused by the socket)",
-        start.elapsed().as_secs_f64()
-    );
     std::thread::sleep(Duration::from_secs(2));
     let end = ns_now();
+    // Then under the cell's own GUIDs. RTPS has no authentication: a forged HEARTBEAT or GAP
+    // of a live writer moves its readers' sequence numbers, and from then on they take its
+    // samples as old and their acknowledgements as implausible, so the cell may stop (the
+    // trust boundary of the README; DDS Security is what stops it). What must hold is that no
+    // node dies, loses a thread or its memory.
+    fuzz(spoof_seconds, true);
+    std::thread::sleep(Duration::from_secs(1));
     for (node, before) in NODES.iter().zip(&threads) {
         let after = cell.threads(node);
         assert_eq!(
@@ -582,7 +608,8 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_no_command() {
         if m.log_time_ns >= fuzz_from && m.log_time_ns < fuzz_from + bins * 1_000_000_000 {
             per_second[((m.log_time_ns - fuzz_from) / 1_000_000_000) as usize] += 1;
         }
-        if m.log_time_ns + 1_000_000_000 > end {
+        // The second before the spoofed phase began.
+        if m.log_time_ns + 1_000_000_000 > end && m.log_time_ns <= end {
             after += 1;
         }
     }
