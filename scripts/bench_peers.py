@@ -136,7 +136,10 @@ def opencv(directory, repeats):
 def smoothing(layout, csvs):
     """One layout's `sweep --grid paper` runs: the metrics (the same in every run, the
     simulation is deterministic) and the planning time per cycle, median over the runs."""
-    runs = [list(csv.DictReader(open(p))) for p in csvs]
+    runs = []
+    for path in csvs:
+        with open(path, newline="") as f:
+            runs.append(list(csv.DictReader(f)))
     for i, row in enumerate(runs[0]):
         median = [float(r[i]["planning_us_median"]) for r in runs]
         p99 = [float(r[i]["planning_us_p99"]) for r in runs]

@@ -24,10 +24,9 @@ mod common;
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::time::{Duration, Instant};
 
-use common::cell::{fresh_domain, Cell, NODES};
+use common::cell::{ns_now, recorded_cell, Cell, NODES};
 use edge_servo::bag::BagReader;
 use edge_servo::ros::topics::{cell_topic, COMMANDS};
-use edge_servo::tools::record::Recorder;
 use ros2_client::dds::rustdds::RTPSEntity;
 
 /// splitmix64: the mutations must replay from a printed seed; `rand`'s generators would do as
@@ -363,30 +362,6 @@ fn discover(domain: u16) -> (ros2_client::dds::Context, Live) {
     (ctx, live)
 }
 
-/// The cell on a domain of its own, commanding, with a recorder of its commands in `dir/bag`.
-fn start_cell() -> (u16, Cell, Recorder, tempfile::TempDir) {
-    let domain = fresh_domain();
-    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
-    let dir = tempfile::tempdir().unwrap();
-    let recorder =
-        Recorder::start(&dir.path().join("bag"), &[*cell_topic(COMMANDS).unwrap()]).unwrap();
-    let mut cell = Cell::new(domain);
-    for node in NODES {
-        cell.start(node, &[]);
-    }
-    let up = Instant::now();
-    while recorder.messages() < 200 {
-        assert!(
-            up.elapsed() < Duration::from_secs(30),
-            "the cell did not come up"
-        );
-        assert!(cell.exited().is_empty(), "{:?}", cell.exited());
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    (domain, cell, recorder, dir)
-}
-
 /// Every node's peak memory below `limit_mb`: a node's own is 30 to 200 MB; a fragment claiming
 /// a 4 GiB sample once made RustDDS allocate it, and a HEARTBEAT's range 8 GiB
 /// (patches/rustdds/README.md).
@@ -431,7 +406,7 @@ fn sn(high: u32, low: u32) -> [u8; 8] {
 /// and the second 8 GiB (the kernel ended the node), the third grew a map without bound.
 #[test]
 fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
-    let (_domain, mut cell, recorder, dir) = start_cell();
+    let (mut cell, recorder, dir) = recorded_cell(&[*cell_topic(COMMANDS).unwrap()]);
     let (ctx, live) = discover(cell.domain);
     let threads: Vec<Vec<String>> = NODES.iter().map(|n| cell.threads(n)).collect();
     let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
@@ -503,13 +478,6 @@ fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
     }
 }
 
-fn ns_now() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos() as u64
-}
-
 #[test]
 fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command() {
     let seconds: u64 = std::env::var("EDGE_SERVO_WIRE_FUZZ_SECONDS")
@@ -529,7 +497,8 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
          spoofed"
     );
     let corpus = corpus();
-    let (domain, mut cell, recorder, dir) = start_cell();
+    let (mut cell, recorder, dir) = recorded_cell(&[*cell_topic(COMMANDS).unwrap()]);
+    let domain = cell.domain;
     let bag = dir.path().join("bag");
 
     let (ctx, live) = discover(domain);

@@ -6,51 +6,23 @@
 
 mod common;
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use common::cell::{fresh_domain, Cell, NODES};
+use common::cell::{ns_now, recorded_cell, NODES};
 use edge_servo::bag::BagReader;
 use edge_servo::ros::msg::DiagnosticArray;
 use edge_servo::ros::topics::{cell_topic, CAMERA_INFO, COMMANDS, DIAGNOSTICS, EDGE};
-use edge_servo::tools::record::Recorder;
-
-fn ns_now() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos() as u64
-}
 
 #[test]
 fn every_node_keeps_its_dds_through_stop_and_continue() {
-    let domain = fresh_domain();
-    // The recorder in this process joins the test's domain.
-    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
-    let dir = tempfile::tempdir().unwrap();
-    let bag = dir.path().join("bag");
     let topics = [
         *cell_topic(DIAGNOSTICS).unwrap(),
         *cell_topic(COMMANDS).unwrap(),
         *cell_topic(CAMERA_INFO).unwrap(),
         *cell_topic(EDGE).unwrap(),
     ];
-    let recorder = Recorder::start(&bag, &topics).unwrap();
-    let mut cell = Cell::new(domain);
-    for node in NODES {
-        cell.start(node, &[]);
-    }
-    // The cell is up once commands flow.
-    let up = Instant::now();
-    while recorder.messages() < 200 {
-        assert!(
-            up.elapsed() < Duration::from_secs(30),
-            "the cell did not come up: {} messages",
-            recorder.messages()
-        );
-        assert!(cell.exited().is_empty(), "{:?}", cell.exited());
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let (mut cell, recorder, dir) = recorded_cell(&topics);
+    let bag = dir.path().join("bag");
     std::thread::sleep(Duration::from_secs(1));
 
     // (node, wall times before its first stop and after its last continue [ns since the epoch])

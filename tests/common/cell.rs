@@ -5,7 +5,10 @@
 
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU16, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
+
+use edge_servo::ros::topics::CellTopic;
+use edge_servo::tools::record::Recorder;
 
 /// The nodes of the cell, in start order.
 pub const NODES: [&str; 5] = edge_servo::tools::launch::NODES;
@@ -145,4 +148,38 @@ impl Drop for Cell {
     fn drop(&mut self) {
         self.stop();
     }
+}
+
+/// Wall-clock time [ns since the epoch], the clock of a recorder's log times.
+pub fn ns_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+/// The whole cell on a fresh domain (this process joins it too: `ROS_DOMAIN_ID`, localhost
+/// only), with a recorder of `topics` in `dir/bag`, once it has recorded 200 messages (the
+/// cell is up: commands flow). Within 30 s, with no node exited, or it panics.
+pub fn recorded_cell(topics: &[CellTopic]) -> (Cell, Recorder, tempfile::TempDir) {
+    let domain = fresh_domain();
+    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
+    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    let dir = tempfile::tempdir().unwrap();
+    let recorder = Recorder::start(&dir.path().join("bag"), topics).unwrap();
+    let mut cell = Cell::new(domain);
+    for node in NODES {
+        cell.start(node, &[]);
+    }
+    let up = Instant::now();
+    while recorder.messages() < 200 {
+        assert!(
+            up.elapsed() < Duration::from_secs(30),
+            "the cell did not come up: {} messages",
+            recorder.messages()
+        );
+        assert!(cell.exited().is_empty(), "{:?}", cell.exited());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    (cell, recorder, dir)
 }
