@@ -89,3 +89,25 @@ fn a_chunk_claiming_a_huge_string_is_damage_not_an_allocation() {
         Err(e) => assert!(e.to_string().contains("bytes left"), "{e}"),
     }
 }
+
+/// Found by bag_files: a damaged bag whose Channel's schema name holds a DEL (0x7f), as in
+/// `sens\x7fr_msgs/msg/JointState`. `repair` wrote it raw into metadata.yaml (JSON's escapes
+/// leave DEL and the C1 controls alone), YAML forbids it, and the repaired bag no longer
+/// opened ("control characters are not allowed"). Now metadata.yaml escapes it.
+#[test]
+fn a_repaired_bag_with_control_characters_in_its_names_opens() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bag");
+    bag_files_input(&artifact("bag_files-repair-writes-del"), &dir);
+    let report = repair(&dir).expect("the bag is repaired");
+    let reader = BagReader::open(&dir).unwrap_or_else(|e| panic!("{e} ({report:?})"));
+    assert!(reader.is_complete(), "{:?}", reader.damage());
+    let types: Vec<_> = reader
+        .topics()
+        .iter()
+        .map(|t| t.type_name.clone())
+        .collect();
+    assert!(types.iter().any(|t| t.contains('\u{7f}')), "{types:?}");
+    assert_eq!(reader.messages().filter(Result::is_ok).count(), 7);
+    info(&dir).expect("info of the repaired bag");
+}

@@ -109,11 +109,34 @@ fn scalar(s: &str) -> String {
         && !s.starts_with('-')
         && !matches!(s, "null" | "Null" | "NULL");
     if plain {
-        s.to_owned()
-    } else {
-        // JSON escapes are valid YAML double-quoted escapes.
-        serde_json::Value::String(s.to_owned()).to_string()
+        return s.to_owned();
     }
+    // YAML's double-quoted escapes, by hand: JSON's (serde_json) are valid YAML but leave DEL and
+    // the C1 controls raw, which YAML forbids in a document, so a topic named with one was
+    // written into a metadata.yaml that no reader (ours, rosbag2's yaml-cpp) accepts.
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            // YAML 1.2's printable set (section 5.1), less the byte order mark.
+            ' '..='~' | '\u{a0}'..='\u{d7ff}' | '\u{e000}'..='\u{fffd}' | '\u{10000}'..
+                if c != '\u{feff}' =>
+            {
+                out.push(c)
+            }
+            // What is left is below U+10000.
+            c => {
+                let _ = write!(out, "\\u{:04x}", u32::from(c));
+            }
+        }
+    }
+    out.push('"');
+    out
 }
 
 impl BagMetadata {
@@ -486,9 +509,43 @@ mod tests {
             .insert("note: x".into(), "- \"quoted\" #1\n".into());
         odd.ros_distro = String::new();
         odd.topics_with_message_count[0].topic_metadata.name = "true".into();
+        // Found by the bag_files fuzzer: a channel's type with DEL in it, written raw.
+        odd.topics_with_message_count[0].topic_metadata.type_name =
+            "sens\u{7f}r_msgs/msg/JointState\u{85}\u{0}\u{feff}".into();
         assert_eq!(
             BagMetadata::from_metadata_yaml(&odd.to_metadata_yaml()).unwrap(),
             odd
+        );
+    }
+
+    proptest::proptest! {
+        /// Any text a bag's channels, files or custom data can carry comes back as written.
+        #[test]
+        fn any_string_reads_back(name in "\\PC*", any in proptest::collection::vec(proptest::char::any(), 0..12)) {
+            let mut m = example();
+            let any: String = any.into_iter().collect();
+            m.topics_with_message_count[0].topic_metadata.name = name.clone();
+            m.topics_with_message_count[0].topic_metadata.type_name = any.clone();
+            m.custom_data.insert(any.clone(), name);
+            m.ros_distro = any;
+            proptest::prop_assert_eq!(
+                BagMetadata::from_metadata_yaml(&m.to_metadata_yaml()).unwrap(),
+                m.clone()
+            );
+            proptest::prop_assert_eq!(BagMetadata::from_record_yaml(&m.to_record_yaml()).unwrap(), m);
+        }
+    }
+
+    #[test]
+    fn control_characters_are_escaped() {
+        assert_eq!(scalar("sens\u{7f}r"), "\"sens\\u007fr\"");
+        assert_eq!(
+            scalar("a\u{85}\u{9f}\u{feff}\u{ffff}\u{0}"),
+            "\"a\\u0085\\u009f\\ufeff\\uffff\\u0000\""
+        );
+        assert_eq!(
+            scalar("tab\there \"q\" \\"),
+            "\"tab\\there \\\"q\\\" \\\\\""
         );
     }
 
