@@ -404,6 +404,10 @@ fn sn(high: u32, low: u32) -> [u8; 8] {
 /// to 2^63 - 1, and a GAP from beyond what was received to the last sequence number. Before
 /// the fixes in patches/rustdds the first made the reader allocate 4 GiB per sequence number
 /// and the second 8 GiB (the kernel ended the node), the third grew a map without bound.
+/// Then, from every live reader to every live writer, NACK_FRAGs asking for fragment 0 and
+/// for the fragments 2^32 - 256 to 2^32 - 1 of sequence numbers 1 to 2^20: the writer grew
+/// a bit vector to the claimed fragment number (512 MiB per sequence number) and fragment 0
+/// underflowed and panicked its event loop.
 #[test]
 fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
     let (mut cell, recorder, dir) = recorded_cell(&[*cell_topic(COMMANDS).unwrap()]);
@@ -443,6 +447,37 @@ fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
             for m in messages {
                 socket.send_to(&m, to).unwrap();
                 sent += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut count = 1u32;
+    for (rp, re, _) in &live.readers {
+        for (wp, we) in &live.writers {
+            // The writer's participant listens where its readers do.
+            let Some(to) = live
+                .readers
+                .iter()
+                .find(|(p, _, a)| p == wp && !a.is_empty())
+                .map(|(_, _, a)| SocketAddrV4::new(Ipv4Addr::LOCALHOST, a[0].port()))
+            else {
+                continue;
+            };
+            for k in 0..=20 {
+                for (base, bits) in [(0u32, 1u32), (u32::MAX - 255, 256)] {
+                    let mut body = re.to_vec();
+                    body.extend_from_slice(we);
+                    body.extend_from_slice(&sn(0, 1 << k));
+                    body.extend_from_slice(&base.to_le_bytes());
+                    body.extend_from_slice(&bits.to_le_bytes());
+                    for _ in 0..bits.div_ceil(32) {
+                        body.extend_from_slice(&u32::MAX.to_le_bytes());
+                    }
+                    body.extend_from_slice(&count.to_le_bytes());
+                    count += 1;
+                    socket.send_to(&datagram(rp, 0x12, 0, &body), to).unwrap();
+                    sent += 1;
+                }
             }
         }
         std::thread::sleep(Duration::from_millis(5));

@@ -551,14 +551,29 @@ impl RtpsReaderProxy {
 
   // Fragment handling
 
-  pub fn mark_frags_requested(&mut self, seq_num: SequenceNumber, frag_nums: &FragmentNumberSet) {
+  /// Records the fragments a NACK_FRAG asks for, of a sample of `frag_count`
+  /// fragments. Fragment numbers outside 1 ..= `frag_count` are ignored (edge_servo
+  /// patch: they were taken as given, see `Writer::handle_ack_nack`).
+  pub fn mark_frags_requested(
+    &mut self,
+    seq_num: SequenceNumber,
+    frag_nums: &FragmentNumberSet,
+    frag_count: u32,
+  ) {
+    let mut valid = frag_nums
+      .iter()
+      .filter(|f| (1..=frag_count).contains(&u32::from(*f)))
+      .peekable();
+    if valid.peek().is_none() {
+      return;
+    }
     let req_set = self
       .frags_requested
       .entry(seq_num)
       .or_insert_with(|| BitVec::with_capacity(64)); // default capacity out of hat
 
-    for f in frag_nums.iter() {
-      // -1 because FragmentNumbers start at 1
+    for f in valid {
+      // -1 because FragmentNumbers start at 1 (and 0 was filtered out above)
       let idx = usize::from(f) - 1;
       // The bit vector must be long enough to address `idx`. Grow it (filling
       // with `false`) whenever a requested fragment number exceeds the current
@@ -704,6 +719,38 @@ mod bounded_unsent_tests {
       MAX_UNSENT_CHANGES_PER_READER,
       rp.unsent_changes_count()
     );
+  }
+}
+
+#[cfg(test)]
+mod nack_frag_tests {
+  use super::*;
+  use crate::structure::{guid::GuidPrefix, sequence_number::FragmentNumberSet};
+
+  fn claim(base: u32, bits: u32) -> FragmentNumberSet {
+    let set = (0..bits).map(|b| FragmentNumber::new(base + b)).collect();
+    FragmentNumberSet::from_base_and_set(FragmentNumber::new(base), &set)
+  }
+
+  // edge_servo patch: a NACK_FRAG for fragment 0 panicked the event loop ("index
+  // out of bounds: 18446744073709551615 >= 0" in BitVec::set), and one for the
+  // fragments up to 2^32 - 1 grew the bit vector to 512 MiB.
+  #[test]
+  fn claimed_fragment_numbers_are_bounded() {
+    let guid = GUID::new(GuidPrefix::UNKNOWN, EntityId::UNKNOWN);
+    let mut rp = RtpsReaderProxy::new(guid, QosPolicies::default(), false);
+    let sn = SequenceNumber::from(7);
+    let mut zero = FragmentNumberSet::new(FragmentNumber::new(0), 1);
+    zero.test_insert(FragmentNumber::new(0));
+    rp.mark_frags_requested(sn, &zero, 10);
+    rp.mark_frags_requested(sn, &claim(u32::MAX - 255, 256), 10);
+    assert!(!rp.repair_frags_requested());
+    assert!(rp.frags_requested.is_empty());
+
+    rp.mark_frags_requested(sn, &claim(9, 4), 10);
+    let asked: Vec<_> = rp.frags_requested_iterator().map(|(_, f)| u32::from(f)).collect();
+    assert_eq!(asked, vec![9, 10]);
+    assert!(rp.frags_requested[&sn].len() <= 10);
   }
 }
 

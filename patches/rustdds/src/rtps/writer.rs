@@ -1299,6 +1299,10 @@ impl Writer {
       AckSubmessage::NackFrag(ref nackfrag) => {
         // NackFrag is negative acknowledgement only, i.e. requesting missing fragments.
         let reader_guid = GUID::new(reader_guid_prefix, nackfrag.reader_id);
+        let frag_count = self
+          .send_buffer
+          .get_by_sn(nackfrag.writer_sn)
+          .map(|cc| self.num_frags_and_frag_size(cc.data_value.payload_size()).0);
         let Some(reader_proxy) = self.lookup_reader_proxy_mut(reader_guid) else {
           return;
         };
@@ -1311,8 +1315,26 @@ impl Writer {
           return;
         }
         reader_proxy.last_nackfrag_count = Some(nackfrag.count);
-        reader_proxy.mark_frags_requested(nackfrag.writer_sn, &nackfrag.fragment_number_state);
-        self.schedule_repair_frags(reader_guid, self.nackfrag_response_delay);
+        // edge_servo patch: a NACK_FRAG is a claim from the network. Only fragments
+        // of a sample this writer still holds, numbered 1 ..= its fragment count,
+        // are recorded: the requested-fragment bit vector was grown to the claimed
+        // fragment number (up to 2^32 bits, 512 MiB, per claimed sequence number,
+        // with one map entry per claimed sequence number), and fragment number 0
+        // underflowed `f - 1` and panicked the event loop.
+        match frag_count {
+          Some(frag_count) => {
+            reader_proxy.mark_frags_requested(
+              nackfrag.writer_sn,
+              &nackfrag.fragment_number_state,
+              frag_count,
+            );
+            self.schedule_repair_frags(reader_guid, self.nackfrag_response_delay);
+          }
+          None => debug!(
+            "NACK_FRAG from {reader_guid:?} for {:?}, which is not in the send buffer: ignored",
+            nackfrag.writer_sn
+          ),
+        }
       }
     }
 
