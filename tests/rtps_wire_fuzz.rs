@@ -586,6 +586,7 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     // samples as old and their acknowledgements as implausible, so the cell may stop (the
     // trust boundary of the README; DDS Security is what stops it). What must hold is that no
     // node dies, loses a thread or its memory.
+    let spoof_from = ns_now();
     fuzz(spoof_seconds, true);
     std::thread::sleep(Duration::from_secs(1));
     for (node, before) in NODES.iter().zip(&threads) {
@@ -607,8 +608,18 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     let bins = (fuzz_to - fuzz_from) / 1_000_000_000;
     let mut per_second = vec![0u32; bins as usize + 1];
     let mut after = 0;
+    // Spoofed, the commands are counted, not asserted: what they show is how long forged
+    // sequence numbers took to stop the cell, if they did.
+    let mut spoofed = vec![0u32; spoof_seconds as usize + 1];
     for m in reader.messages() {
         let m = m.unwrap();
+        if m.log_time_ns >= spoof_from {
+            if let Some(n) =
+                spoofed.get_mut(((m.log_time_ns - spoof_from) / 1_000_000_000) as usize)
+            {
+                *n += 1;
+            }
+        }
         if m.log_time_ns >= fuzz_from && m.log_time_ns < fuzz_from + bins * 1_000_000_000 {
             per_second[((m.log_time_ns - fuzz_from) / 1_000_000_000) as usize] += 1;
         }
@@ -619,7 +630,8 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     }
     per_second.truncate(bins as usize);
     println!(
-        "commands per second under fuzzing: {per_second:?}; in the last second after: {after}"
+        "commands per second under fuzzing: {per_second:?}; in the last second after: {after}; \
+         spoofed: {spoofed:?}"
     );
     // 83 cycles a second: at least half of them in every second.
     let worst = per_second.iter().copied().min().unwrap_or(0);

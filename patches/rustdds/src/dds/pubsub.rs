@@ -552,6 +552,8 @@ impl InnerPublisher {
       writer_qos.is_reliable(),
       guid.entity_id.entity_kind.is_built_in(),
       volatile,
+      // edge_servo patch: no History policy is KEEP_LAST 1 (DDS default).
+      !matches!(writer_qos.history(), Some(policy::History::KeepAll)),
       window_limit,
       backlog_limit,
       max_retain,

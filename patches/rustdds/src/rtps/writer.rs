@@ -2803,6 +2803,7 @@ mod tests {
           true, // reliable
           writer_id.kind().is_built_in(),
           false,
+          false, // keep_last: the repair tests rely on every sample being kept
           DEFAULT_WRITER_MAX_SAMPLES,
           DEFAULT_WRITER_MAX_SAMPLES,
           DEFAULT_WRITER_MAX_SAMPLES,

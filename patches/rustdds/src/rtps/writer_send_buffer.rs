@@ -89,6 +89,13 @@ struct Shared {
   // (TRANSIENT_LOCAL / TRANSIENT / PERSISTENT) the writer must retain samples for
   // late-joining readers, so pre-match trimming is disabled.
   volatile: bool,
+  // edge_servo patch: History KEEP_LAST. Such a reliable writer never waits for
+  // (or refuses a write because of) a reader that does not acknowledge: when its
+  // window of unacknowledged samples is full, the oldest retained sample is
+  // replaced, as DDS specifies (2.2.3.18 HISTORY: KEEP_LAST keeps the most recent
+  // samples; only KEEP_ALL or RESOURCE_LIMITS may block a write). The slow reader
+  // is told by HEARTBEAT's first sequence number, and by GAP on repair.
+  keep_last: bool,
   topic_name: String,
 }
 
@@ -114,6 +121,7 @@ impl WriterSendBuffer {
     reliable_writer: bool,
     is_builtin: bool,
     volatile: bool,
+    keep_last: bool,
     window_limit: usize,
     backlog_limit: usize,
     max_retain: usize,
@@ -137,6 +145,7 @@ impl WriterSendBuffer {
         reliable_writer,
         is_builtin,
         volatile,
+        keep_last,
         topic_name,
       }),
     }
@@ -171,9 +180,10 @@ impl WriterSendBuffer {
       return false;
     }
 
-    if !shared.reliable_writer || !inner.reliable_readers_present {
+    if !shared.reliable_writer || !inner.reliable_readers_present || shared.keep_last {
       // Best-effort and "no reliable reader yet" writers have no acknowledgement
-      // window to wait on; the backlog limit above is their only throttle.
+      // window to wait on; the backlog limit above is their only throttle. A
+      // KEEP_LAST writer replaces its oldest sample instead (`insert_locked`).
       return true;
     }
     // Number of unacknowledged samples in [acked_before, last_seq].
@@ -291,6 +301,23 @@ impl WriterSendBuffer {
     let trim_keep_last = !shared.is_builtin
       && (!may_block
         || (shared.reliable_writer && shared.volatile && !inner.reliable_readers_present));
+    // A reliable KEEP_LAST writer whose window of unacknowledged samples is full
+    // (a reader stopped acknowledging) replaces its oldest retained sample.
+    let unacked = i64::from(inner.last_seq) - i64::from(inner.acked_before) + 1;
+    if !shared.is_builtin
+      && shared.keep_last
+      && shared.reliable_writer
+      && inner.reliable_readers_present
+      && unacked > inner.window_limit as i64
+    {
+      while inner.changes.len() > inner.window_limit {
+        let Some(oldest) = inner.changes.keys().next().copied() else {
+          break;
+        };
+        inner.changes.remove(&oldest);
+        inner.first_seq = oldest.plus_1();
+      }
+    }
     if trim_keep_last {
       while inner.changes.len() > inner.max_retain {
         // BTreeMap keeps keys sorted, so the first entry is the oldest SN.
@@ -482,6 +509,7 @@ mod tests {
       /* reliable_writer */ true,
       /* is_builtin */ false,
       /* volatile */ true,
+      /* keep_last */ false,
       /* window_limit */ 1,
       /* backlog_limit */ 1000,
       /* max_retain */ 1,
@@ -508,6 +536,7 @@ mod tests {
       /* reliable_writer */ false,
       /* is_builtin */ false,
       /* volatile */ true,
+      /* keep_last */ false,
       /* window_limit */ 1000,
       /* backlog_limit */ 2,
       /* max_retain */ 1000,
@@ -536,6 +565,7 @@ mod tests {
       /* reliable_writer */ false,
       /* is_builtin */ false,
       /* volatile */ true,
+      /* keep_last */ false,
       /* window_limit */ 1000,
       /* backlog_limit */ 1,
       /* max_retain */ 1000,
@@ -556,6 +586,7 @@ mod tests {
       false,
       /* is_builtin */ true,
       /* volatile */ true,
+      /* keep_last */ false,
       1000,
       /* backlog_limit */ 1,
       /* max_retain */ 1000,
@@ -580,6 +611,7 @@ mod tests {
       /* reliable_writer */ false,
       /* is_builtin */ false,
       /* volatile */ true,
+      /* keep_last */ false,
       /* window_limit */ 1000,
       /* backlog_limit */ 1000,
       max_retain,
@@ -615,6 +647,7 @@ mod tests {
       /* reliable_writer */ true,
       /* is_builtin */ false,
       /* volatile */ false, // TRANSIENT_LOCAL etc: keep for late joiners
+      /* keep_last */ false,
       /* window_limit */ 1000,
       /* backlog_limit */ 1000,
       max_retain,
@@ -626,6 +659,53 @@ mod tests {
     // Durable path keeps everything for potential late-joiner delivery / repair
     // despite tiny max_retain.
     assert_eq!(buf.retained_len(), 10);
+  }
+
+  // edge_servo patch: a reliable KEEP_LAST writer whose matched reader stops
+  // acknowledging (hung, or desynchronised by a forged HEARTBEAT) keeps admitting,
+  // replacing its oldest sample once the window is full; KEEP_ALL still refuses.
+  #[test]
+  fn keep_last_reliable_writer_never_waits_for_a_silent_reader() {
+    let window = 8;
+    let make = |keep_last| {
+      let buf = WriterSendBuffer::new(
+        GUID::GUID_UNKNOWN,
+        "t".to_string(),
+        /* reliable_writer */ true,
+        /* is_builtin */ false,
+        /* volatile */ true,
+        keep_last,
+        window,
+        /* backlog_limit */ 1000,
+        /* max_retain */ 1,
+      );
+      // A reliable reader matched and never acknowledged anything.
+      buf.set_acked_frontier(Some(SequenceNumber::new(1)));
+      buf
+    };
+    let keep_last = make(true);
+    for i in 1..=100 {
+      assert!(admit_now(&keep_last, WriteOptions::default()), "write {i}");
+      // Transmitted, so the unsent backlog is not what throttles.
+      keep_last.set_sent_frontier(SequenceNumber::new(i));
+      assert!(keep_last.retained_len() <= window);
+    }
+    assert_eq!(keep_last.retained_len(), window);
+    assert_eq!(
+      keep_last.first_change_sequence_number(),
+      SequenceNumber::new(100 - window as i64 + 1)
+    );
+    assert!(keep_last.get_by_sn(SequenceNumber::new(100)).is_some());
+
+    let keep_all = make(false);
+    let admitted = (1..=100)
+      .take_while(|&i| {
+        let ok = admit_now(&keep_all, WriteOptions::default());
+        keep_all.set_sent_frontier(SequenceNumber::new(i));
+        ok
+      })
+      .count();
+    assert_eq!(admitted, window);
   }
 
   // A VOLATILE reliable writer with no matched reliable reader trims KeepLast on
@@ -643,6 +723,7 @@ mod tests {
       /* reliable_writer */ true,
       /* is_builtin */ false,
       /* volatile */ true,
+      /* keep_last */ false,
       /* window_limit */ 1000,
       /* backlog_limit */ 1000,
       max_retain,
