@@ -123,9 +123,11 @@ fn scalar(s: &str) -> String {
             '\n' => out.push_str("\\n"),
             '\t' => out.push_str("\\t"),
             '\r' => out.push_str("\\r"),
-            // YAML 1.2's printable set (section 5.1), less the byte order mark.
+            // YAML 1.2's printable set (section 5.1), less the byte order mark and the line
+            // and paragraph separators, which libyaml (YAML 1.1, serde_yaml_ng's parser) takes
+            // as line breaks and folds with the spaces beside them.
             ' '..='~' | '\u{a0}'..='\u{d7ff}' | '\u{e000}'..='\u{fffd}' | '\u{10000}'..
-                if c != '\u{feff}' =>
+                if !matches!(c, '\u{feff}' | '\u{2028}' | '\u{2029}') =>
             {
                 out.push(c)
             }
@@ -511,7 +513,7 @@ mod tests {
         odd.topics_with_message_count[0].topic_metadata.name = "true".into();
         // Found by the bag_files fuzzer: a channel's type with DEL in it, written raw.
         odd.topics_with_message_count[0].topic_metadata.type_name =
-            "sens\u{7f}r_msgs/msg/JointState\u{85}\u{0}\u{feff}".into();
+            "sens\u{7f}r_msgs/msg/JointState\u{85}\u{0}\u{feff} \u{2028} x".into();
         assert_eq!(
             BagMetadata::from_metadata_yaml(&odd.to_metadata_yaml()).unwrap(),
             odd
@@ -539,6 +541,7 @@ mod tests {
     #[test]
     fn control_characters_are_escaped() {
         assert_eq!(scalar("sens\u{7f}r"), "\"sens\\u007fr\"");
+        assert_eq!(scalar("a \u{2028} b\u{2029}"), "\"a \\u2028 b\\u2029\"");
         assert_eq!(
             scalar("a\u{85}\u{9f}\u{feff}\u{ffff}\u{0}"),
             "\"a\\u0085\\u009f\\ufeff\\uffff\\u0000\""

@@ -586,6 +586,12 @@ impl RtpsReaderProxy {
     }
   }
 
+  /// Forgets every requested fragment of `seq_num` (edge_servo patch: for a sample
+  /// the writer no longer holds, or must not send to this reader).
+  pub fn forget_frags_requested(&mut self, seq_num: SequenceNumber) {
+    self.frags_requested.remove(&seq_num);
+  }
+
   // This just removes the FragmentNumber entry from the set.
   pub fn mark_frag_sent(&mut self, seq_num: SequenceNumber, frag_num: &FragmentNumber) {
     let mut frag_map_emptied = false;

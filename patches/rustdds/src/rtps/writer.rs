@@ -1625,6 +1625,9 @@ impl Writer {
               "We were asked to send datafrags meant for the reader {single_reader_guid:?} to a \
                different reader {reader_guid:?}. Not gonna happen."
             );
+            // edge_servo patch: forget the request, or it stays first in line forever
+            // and blocks every other fragment repair to this reader.
+            reader_proxy.forget_frags_requested(seq_num);
             return;
           }
         }
@@ -1668,6 +1671,10 @@ impl Writer {
           seq_num, self.my_topic_name
         );
         // TODO: Should we send a GAP message then?
+        // edge_servo patch: the sample is gone (evicted after the NACK_FRAG), so are
+        // all its requested fragments: forget them at once, not 8 per round.
+        reader_proxy.forget_frags_requested(seq_num);
+        return;
       }
 
       reader_proxy.mark_frag_sent(seq_num, &frag_num);

@@ -314,6 +314,10 @@ impl WriterSendBuffer {
         let Some(oldest) = inner.changes.keys().next().copied() else {
           break;
         };
+        // Only what was transmitted: the unsent backlog has its own bound.
+        if oldest > inner.sent_frontier {
+          break;
+        }
         inner.changes.remove(&oldest);
         inner.first_seq = oldest.plus_1();
       }

@@ -466,6 +466,21 @@ where
       //
       // Without this chek the addition operation below could overflow.
       Err(speedy::Error::custom(format!("NumberSet size too large: {num_bits} > 256.")).into())
+    } else if num_bits > 0
+      && i64::from(bitmap_base.clone())
+        .checked_add(<i64 as From<u32>>::from(num_bits) - 1)
+        .is_none_or(|last| i64::from(N::from(last)) != last)
+    {
+      // edge_servo patch: the set's last member must be a number of its type. A base
+      // near the top (u32::MAX for a FragmentNumberSet, i64::MAX for a
+      // SequenceNumberSet) made `NumberSetIter` overflow `base + bit`: a panic with
+      // overflow checks, numbers wrapped to small ones without.
+      Err(
+        speedy::Error::custom(format!(
+          "NumberSet from {bitmap_base:?} of {num_bits} bits passes the largest number"
+        ))
+        .into(),
+      )
     } else {
       let word_count = num_bits.div_ceil(32);
       let mut bitmap: Vec<u32> = Vec::with_capacity(word_count as usize);
@@ -567,6 +582,33 @@ where
 #[cfg(test)]
 mod tests {
   use super::*;
+
+  // edge_servo patch: sets reaching past their type's largest number are refused.
+  #[test]
+  fn number_sets_past_the_largest_number_are_refused() {
+    let wire = |base: &[u8], bits: u32| {
+      let mut b = base.to_vec();
+      b.extend_from_slice(&bits.to_le_bytes());
+      b.extend_from_slice(&[0xff; 36][..bits.div_ceil(32) as usize * 4]);
+      b
+    };
+    let le = speedy::Endianness::LittleEndian;
+    let frag = |b: &[u8]| FragmentNumberSet::read_from_buffer_with_ctx(le, b);
+    assert!(frag(&wire(&u32::MAX.to_le_bytes(), 2)).is_err());
+    assert!(frag(&wire(&(u32::MAX - 255).to_le_bytes(), 257)).is_err());
+    let top = frag(&wire(&(u32::MAX - 255).to_le_bytes(), 256)).unwrap();
+    assert_eq!(top.iter().last(), Some(FragmentNumber::new(u32::MAX)));
+    assert!(frag(&wire(&u32::MAX.to_le_bytes(), 0)).is_ok());
+
+    let seq = |b: &[u8]| SequenceNumberSet::read_from_buffer_with_ctx(le, b);
+    let mut max = 0x7fff_ffffu32.to_le_bytes().to_vec();
+    max.extend_from_slice(&u32::MAX.to_le_bytes());
+    assert!(seq(&wire(&max, 2)).is_err());
+    assert_eq!(
+      seq(&wire(&max, 1)).unwrap().iter().last(),
+      Some(SequenceNumber::new(i64::MAX))
+    );
+  }
 
   #[test]
   fn sequence_number_starts_by_default_from_one() {
