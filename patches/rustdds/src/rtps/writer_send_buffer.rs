@@ -302,7 +302,8 @@ impl WriterSendBuffer {
       && (!may_block
         || (shared.reliable_writer && shared.volatile && !inner.reliable_readers_present));
     // A reliable KEEP_LAST writer whose window of unacknowledged samples is full
-    // (a reader stopped acknowledging) replaces its oldest retained sample.
+    // (a reader stopped acknowledging) replaces its oldest retained sample, only
+    // what was transmitted: the unsent backlog has its own bound.
     let unacked = i64::from(inner.last_seq) - i64::from(inner.acked_before) + 1;
     if !shared.is_builtin
       && shared.keep_last
@@ -310,30 +311,30 @@ impl WriterSendBuffer {
       && inner.reliable_readers_present
       && unacked > inner.window_limit as i64
     {
-      while inner.changes.len() > inner.window_limit {
-        let Some(oldest) = inner.changes.keys().next().copied() else {
-          break;
-        };
-        // Only what was transmitted: the unsent backlog has its own bound.
-        if oldest > inner.sent_frontier {
-          break;
-        }
-        inner.changes.remove(&oldest);
-        inner.first_seq = oldest.plus_1();
-      }
+      let (keep, sent) = (inner.window_limit, inner.sent_frontier);
+      Self::evict_oldest(inner, keep, Some(sent));
     }
     if trim_keep_last {
-      while inner.changes.len() > inner.max_retain {
-        // BTreeMap keeps keys sorted, so the first entry is the oldest SN.
-        let oldest = match inner.changes.keys().next().copied() {
-          Some(sn) => sn,
-          None => break,
-        };
-        inner.changes.remove(&oldest);
-        inner.first_seq = oldest.plus_1();
-      }
+      let keep = inner.max_retain;
+      Self::evict_oldest(inner, keep, None);
     }
     seq
+  }
+
+  // Drop the oldest samples until at most `keep` are retained, never one above
+  // `up_to` (when given).
+  fn evict_oldest(inner: &mut Inner, keep: usize, up_to: Option<SequenceNumber>) {
+    while inner.changes.len() > keep {
+      // BTreeMap keeps keys sorted, so the first entry is the oldest SN.
+      let Some(oldest) = inner.changes.keys().next().copied() else {
+        break;
+      };
+      if up_to.is_some_and(|up_to| oldest > up_to) {
+        break;
+      }
+      inner.changes.remove(&oldest);
+      inner.first_seq = oldest.plus_1();
+    }
   }
 
   // --- consumer side (Writer / event loop) ---
