@@ -451,18 +451,21 @@ fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    let mut count = 1u32;
-    for (rp, re, _) in &live.readers {
-        for (wp, we) in &live.writers {
-            // The writer's participant listens where its readers do.
-            let Some(to) = live
+    // Each writer where its participant listens, which is where its readers do.
+    let writers: Vec<_> = live
+        .writers
+        .iter()
+        .filter_map(|(wp, we)| {
+            let (_, _, a) = live
                 .readers
                 .iter()
-                .find(|(p, _, a)| p == wp && !a.is_empty())
-                .map(|(_, _, a)| SocketAddrV4::new(Ipv4Addr::LOCALHOST, a[0].port()))
-            else {
-                continue;
-            };
+                .find(|(p, _, a)| p == wp && !a.is_empty())?;
+            Some((we, SocketAddrV4::new(Ipv4Addr::LOCALHOST, a[0].port())))
+        })
+        .collect();
+    let mut count = 1u32;
+    for (rp, re, _) in &live.readers {
+        for &(we, to) in &writers {
             for k in 0..=20 {
                 for (base, bits) in [(0u32, 1u32), (u32::MAX - 255, 256)] {
                     let mut body = re.to_vec();
@@ -606,29 +609,29 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     // Commands in every second of the fuzzing, and in the second after it.
     let reader = BagReader::open(&bag).unwrap();
     let bins = (fuzz_to - fuzz_from) / 1_000_000_000;
-    let mut per_second = vec![0u32; bins as usize + 1];
+    let mut per_second = vec![0u32; bins as usize];
     let mut after = 0;
     // Spoofed, the commands are counted, not asserted: what they show is how long forged
     // sequence numbers took to stop the cell, if they did.
     let mut spoofed = vec![0u32; spoof_seconds as usize + 1];
+    // One more message in the second of `seconds` that `t` falls in, if any.
+    let count = |seconds: &mut [u32], from: u64, t: u64| {
+        if let Some(n) = t
+            .checked_sub(from)
+            .and_then(|d| seconds.get_mut((d / 1_000_000_000) as usize))
+        {
+            *n += 1;
+        }
+    };
     for m in reader.messages() {
         let m = m.unwrap();
-        if m.log_time_ns >= spoof_from {
-            if let Some(n) =
-                spoofed.get_mut(((m.log_time_ns - spoof_from) / 1_000_000_000) as usize)
-            {
-                *n += 1;
-            }
-        }
-        if m.log_time_ns >= fuzz_from && m.log_time_ns < fuzz_from + bins * 1_000_000_000 {
-            per_second[((m.log_time_ns - fuzz_from) / 1_000_000_000) as usize] += 1;
-        }
+        count(&mut spoofed, spoof_from, m.log_time_ns);
+        count(&mut per_second, fuzz_from, m.log_time_ns);
         // The second before the spoofed phase began.
         if m.log_time_ns + 1_000_000_000 > end && m.log_time_ns <= end {
             after += 1;
         }
     }
-    per_second.truncate(bins as usize);
     println!(
         "commands per second under fuzzing: {per_second:?}; in the last second after: {after}; \
          spoofed: {spoofed:?}"
