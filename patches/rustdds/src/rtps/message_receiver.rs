@@ -33,7 +33,6 @@ use crate::messages::submessages::{secure_postfix::SecurePostfix, secure_prefix:
 use crate::no_security::SecurityPluginsHandle;
 #[cfg(test)]
 use crate::dds::ddsdata::DDSData;
-#[cfg(test)]
 use crate::structure::sequence_number::SequenceNumber;
 
 const RTPS_MESSAGE_HEADER_SIZE: usize = 20;
@@ -590,6 +589,15 @@ impl MessageReceiver {
         "Message is not for this participant. Dropping. dest_guid_prefix={:?} participant \
          guid={:?}",
         self.dest_guid_prefix, self.own_guid_prefix
+      );
+      return;
+    }
+    // A sequence number no writer reaches is forged or corrupt: taking it would
+    // carry the reader's arithmetic past i64::MAX (SequenceNumber::MAX_PLAUSIBLE).
+    if submessage.highest_sequence_number() > SequenceNumber::MAX_PLAUSIBLE {
+      debug!(
+        "Submessage names sequence number {:?}, above any a writer reaches. Dropping.",
+        submessage.highest_sequence_number()
       );
       return;
     }
@@ -1156,12 +1164,9 @@ mod tests {
   };
   use super::*;
 
-  #[test]
-
-  fn test_shapes_demo_message_deserialization() {
-    // The following message bytes contain serialized INFO_DST, INFO_TS, DATA &
-    // HEARTBEAT submessages. The DATA submessage contains a ShapeType value.
-    // The bytes have been captured from WireShark.
+  // A packet captured from WireShark (INFO_DST, INFO_TS, DATA of a ShapeType,
+  // HEARTBEAT), the participant it is for, and its writer.
+  fn shapes_demo_packet() -> (Bytes, GuidPrefix, GUID) {
     let udp_bits1 = Bytes::from_static(&[
       0x52, 0x54, 0x50, 0x53, 0x02, 0x03, 0x01, 0x0f, 0x01, 0x0f, 0x99, 0x06, 0x78, 0x34, 0x00,
       0x00, 0x01, 0x00, 0x00, 0x00, 0x0e, 0x01, 0x0c, 0x00, 0x01, 0x03, 0x00, 0x0c, 0x29, 0x2d,
@@ -1186,7 +1191,16 @@ mod tests {
       ]),
       EntityId::create_custom_entity_id([0, 0, 1], EntityKind::WRITER_WITH_KEY_USER_DEFINED),
     );
+    (udp_bits1, target_gui_prefix, remote_writer_guid)
+  }
 
+  // A MessageReceiver with one reader matched to `remote_writer_guid`, after it
+  // handled `packet`; and the reader's GUID.
+  fn receive_with_one_reader(
+    packet: &Bytes,
+    target_gui_prefix: GuidPrefix,
+    remote_writer_guid: GUID,
+  ) -> (MessageReceiver, GUID) {
     // Create a message receiver
     let waker = LoopWaker::new();
     let (acknack_sender, _acknack_receiver) = wake_channel(8, &waker);
@@ -1260,7 +1274,20 @@ mod tests {
     // Add reader to message reader and process the bytes message
     message_receiver.add_reader(new_reader);
 
-    message_receiver.handle_received_packet(&udp_bits1, PacketOrigin::UNKNOWN);
+    message_receiver.handle_received_packet(packet, PacketOrigin::UNKNOWN);
+    (message_receiver, reader_guid)
+  }
+
+  #[test]
+
+  fn test_shapes_demo_message_deserialization() {
+    // The following message bytes contain serialized INFO_DST, INFO_TS, DATA &
+    // HEARTBEAT submessages. The DATA submessage contains a ShapeType value.
+    // The bytes have been captured from WireShark.
+    let (udp_bits1, target_gui_prefix, remote_writer_guid) = shapes_demo_packet();
+
+    let (message_receiver, reader_guid) =
+      receive_with_one_reader(&udp_bits1, target_gui_prefix, remote_writer_guid);
 
     // Verify the message reader has recorded the right amount of submessages
     assert_eq!(message_receiver.submessage_count, 4);
@@ -1292,6 +1319,30 @@ mod tests {
 
     // Verify the color in the deserialized value is correct
     assert_eq!(deserialized_shape_type.color, "RED");
+  }
+
+  // A DATA numbered above any a writer reaches (SequenceNumber::MAX_PLAUSIBLE)
+  // is dropped: i64::MAX once wrapped a topic cache's marker and hung its
+  // collection (found by edge_servo's wire fuzzing).
+  #[test]
+  fn implausible_sequence_numbers_are_dropped() {
+    let (packet, target_gui_prefix, remote_writer_guid) = shapes_demo_packet();
+    // The DATA's writerSN (little endian, high then low) at 64..72: 0x5b.
+    assert_eq!(packet[64..72], [0, 0, 0, 0, 0x5b, 0, 0, 0]);
+    for sn in [i64::MAX, (1 << 62) + 1, 1 << 62] {
+      let mut forged = packet.to_vec();
+      let sn = SequenceNumber::new(sn);
+      forged[64..68].copy_from_slice(&sn.high().to_le_bytes());
+      forged[68..72].copy_from_slice(&sn.low().to_le_bytes());
+      let (receiver, reader) =
+        receive_with_one_reader(&Bytes::from(forged), target_gui_prefix, remote_writer_guid);
+      let taken = receiver.get_reader_history_cache_start_and_end_seq_num(reader.entity_id);
+      if sn > SequenceNumber::MAX_PLAUSIBLE {
+        assert!(taken.is_empty(), "{sn:?} taken: {taken:?}");
+      } else {
+        assert_eq!(taken.first(), Some(&sn));
+      }
+    }
   }
 
   #[test]

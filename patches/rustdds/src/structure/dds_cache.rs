@@ -233,7 +233,9 @@ impl TopicCache {
     };
     if let Some(sn_map) = self.sequence_numbers.get(&writer) {
       for sn in sn_map.range(*marker..).map(|(sn, _)| *sn) {
-        if sn != *marker {
+        // At the largest sequence number the marker stays (plus_1 would wrap it to
+        // the smallest, and every sample would count as withheld again).
+        if sn != *marker || sn == SequenceNumber::new(i64::MAX) {
           break;
         }
         *marker = sn.plus_1();
@@ -281,10 +283,16 @@ impl TopicCache {
       return false;
     }
     let mut gave_up = false;
+    let mut previous = None;
     while let Some((oldest, writer, first_present)) = self.oldest_withheld_change() {
-      if self.withheld_bytes(oldest) <= MAX_WITHHELD_BYTES_PER_TOPIC {
+      // Each round must move a marker: the same withheld change twice would loop
+      // forever, under the cache's lock.
+      if self.withheld_bytes(oldest) <= MAX_WITHHELD_BYTES_PER_TOPIC
+        || previous == Some((writer, first_present))
+      {
         break;
       }
+      previous = Some((writer, first_present));
       debug!(
         "Topic {:?}: giving up on samples from {:?} missing before {:?}",
         self.topic_name, writer, first_present
@@ -802,6 +810,35 @@ mod tests {
       SequenceNumber::new(201)
     );
     assert!(topic_cache.changes.len() <= topic_cache.max_keep_samples as usize + 1);
+  }
+
+  // A sample numbered i64::MAX (forged: no writer gets there) among withheld
+  // ones: giving up moves the marker onto it, where it must stay, not wrap to
+  // i64::MIN (found by edge_servo's wire fuzzing: the give-up loop then ran
+  // forever, under the topic cache's lock, and the node's reads waited on it).
+  #[test]
+  fn a_sample_numbered_i64_max_stops_the_marker() {
+    let (done, finished) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+      let mut topic_cache = keep_all_topic_cache();
+      let writer = user_writer();
+      let size = 256 * 1024;
+      let max_keep = topic_cache.max_keep_samples as i64;
+      for sn in 2..=max_keep + 1 {
+        add_after_missing_first(&mut topic_cache, writer, sn, size);
+      }
+      add_after_missing_first(&mut topic_cache, writer, i64::MAX, size);
+      // The writer's own samples go on after it, one missing before them.
+      for sn in max_keep + 3..=max_keep + 200 {
+        add_after_missing_first(&mut topic_cache, writer, sn, size);
+      }
+      topic_cache.remove_changes_before(Timestamp::ZERO);
+      done.send(topic_cache.reliable_before(writer)).unwrap();
+    });
+    let marker = finished
+      .recv_timeout(std::time::Duration::from_secs(30))
+      .expect("the collection did not end");
+    assert_eq!(marker, SequenceNumber::new(i64::MAX));
   }
 
   #[test]

@@ -36,6 +36,15 @@ pub struct SequenceNumber(i64);
 impl SequenceNumber {
   pub const UNKNOWN: Self = Self((u32::MAX as i64) << 32);
 
+  /// The largest sequence number a reader takes from a remote writer, 2^62: a
+  /// writer of a million samples a second reaches it after 146,000 years, so a
+  /// larger one is forged or corrupt. Refusing it keeps `plus_1` and the range
+  /// and marker arithmetic that follows a received number below `i64::MAX`,
+  /// where it wraps in release builds (edge_servo: a DATA numbered i64::MAX
+  /// wrapped a topic cache's marker to i64::MIN, and the cache's give-up loop
+  /// then ran forever under its lock).
+  pub const MAX_PLAUSIBLE: Self = Self(1 << 62);
+
   pub fn new(value: i64) -> Self {
     Self::from(value)
   }

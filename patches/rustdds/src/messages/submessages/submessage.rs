@@ -8,7 +8,7 @@ use crate::{
     info_source::InfoSource, info_timestamp::InfoTimestamp, nack_frag::NackFrag,
     submessage_flag::*,
   },
-  structure::guid::EntityId,
+  structure::{guid::EntityId, sequence_number::SequenceNumber},
 };
 #[cfg(feature = "security")]
 use super::{
@@ -27,6 +27,20 @@ pub enum WriterSubmessage {
   Heartbeat(Heartbeat, BitFlags<HEARTBEAT_Flags>),
   #[allow(dead_code)] // Functionality not yet implemented
   HeartbeatFrag(HeartbeatFrag, BitFlags<HEARTBEATFRAG_Flags>),
+}
+
+impl WriterSubmessage {
+  /// The largest sequence number the submessage names (for GAP, the base of
+  /// its list: the list's members are at most 255 above it).
+  pub fn highest_sequence_number(&self) -> SequenceNumber {
+    match self {
+      WriterSubmessage::Data(d, _) => d.writer_sn,
+      WriterSubmessage::DataFrag(d, _) => d.writer_sn,
+      WriterSubmessage::Gap(g, _) => g.gap_start.max(g.gap_list.base()),
+      WriterSubmessage::Heartbeat(h, _) => h.first_sn.max(h.last_sn),
+      WriterSubmessage::HeartbeatFrag(h, _) => h.writer_sn,
+    }
+  }
 }
 
 // we must write this manually, because
