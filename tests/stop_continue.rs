@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use common::cell::{ns_now, recorded_cell, NODES};
 use edge_servo::bag::BagReader;
-use edge_servo::ros::msg::DiagnosticArray;
+use edge_servo::ros::msg::{DiagnosticArray, DiagnosticStatus};
 use edge_servo::ros::topics::{cell_topic, CAMERA_INFO, COMMANDS, DIAGNOSTICS, EDGE};
 
 #[test]
@@ -38,6 +38,9 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
             (libc::SIGSTOP, 60),
             (libc::SIGTSTP, 150),
             (libc::SIGSTOP, 400),
+            // Longer than the node's loop may stand still (DdsWatch::LOOP_STALL): a stopped
+            // process is not a stuck loop.
+            (libc::SIGSTOP, 4000),
         ] {
             cell.pause(node, stop, Duration::from_millis(ms));
             std::thread::sleep(Duration::from_millis(700));
@@ -132,5 +135,76 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
     );
     for (node, code) in exits {
         assert_eq!(code, Some(0), "{node} did not exit cleanly");
+    }
+}
+
+/// A node whose own loop stands still while its other threads run (stuck in a computation, or
+/// waiting on a lock that RustDDS's thread keeps: a forged sequence number once did that,
+/// `patches/rustdds`) no longer does its job: it must say so at ERROR on `/diagnostics` and
+/// exit with code 1 (`DdsWatch`), not stay alive and silent. The test stops only the node's
+/// main thread (ptrace's PTRACE_INTERRUPT stops one thread; SIGSTOP would stop them all).
+#[test]
+fn a_node_whose_loop_stands_still_says_so_at_error_and_exits_with_code_1() {
+    let node = "joint_feedforward";
+    let (mut cell, recorder, dir) = recorded_cell(&[
+        *cell_topic(DIAGNOSTICS).unwrap(),
+        *cell_topic(COMMANDS).unwrap(),
+    ]);
+    let bag = dir.path().join("bag");
+    let pid = cell.pid(node) as libc::pid_t;
+    let stopped_at = ns_now();
+    // SAFETY: ptrace(2) and waitpid(2) on our own child's main thread (tid = pid); the status
+    // is a local. waitpid takes the stop's report here, so that `Child::try_wait` later sees
+    // only the exit.
+    unsafe {
+        assert_eq!(
+            libc::ptrace(libc::PTRACE_SEIZE, pid, 0, 0),
+            0,
+            "PTRACE_SEIZE"
+        );
+        assert_eq!(
+            libc::ptrace(libc::PTRACE_INTERRUPT, pid, 0, 0),
+            0,
+            "PTRACE_INTERRUPT"
+        );
+        let mut status = 0;
+        assert_eq!(libc::waitpid(pid, &mut status, libc::__WALL), pid);
+        assert!(libc::WIFSTOPPED(status), "status {status:#x}");
+    }
+    let mut exit = None;
+    for _ in 0..150 {
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some((_, status)) = cell.exited().into_iter().find(|(n, _)| n == node) {
+            exit = Some(status);
+            break;
+        }
+    }
+    let waited = (ns_now() - stopped_at) as f64 * 1e-9;
+    let exits = cell.stop();
+    recorder.finish().unwrap();
+    let log = std::fs::read_to_string(cell.log_path(node)).unwrap_or_default();
+    let status =
+        exit.unwrap_or_else(|| panic!("{node} still runs after 15 s stuck; its log:\n{log}"));
+    assert_eq!(status.code(), Some(1), "{status:?}; its log:\n{log}");
+    assert!(
+        log.contains("[FATAL]") && log.contains("has not come round"),
+        "its log:\n{log}"
+    );
+    // Said on /diagnostics at ERROR before it ended.
+    let reader = BagReader::open(&bag).unwrap();
+    let said = reader
+        .messages()
+        .map(|m| m.unwrap())
+        .filter(|m| m.topic.name == DIAGNOSTICS && m.log_time_ns > stopped_at)
+        .flat_map(|m| m.decode::<DiagnosticArray>().unwrap().status)
+        .find(|s| s.name == node && s.level == DiagnosticStatus::ERROR)
+        .unwrap_or_else(|| panic!("no ERROR from {node} on /diagnostics; its log:\n{log}"));
+    assert!(said.message.contains("has not come round"), "{said:?}");
+    println!(
+        "{node} exited with code 1 {waited:.1} s after its loop stopped: {}",
+        said.message
+    );
+    for (other, code) in exits.into_iter().filter(|(n, _)| n != node) {
+        assert_eq!(code, Some(0), "{other} did not exit cleanly");
     }
 }

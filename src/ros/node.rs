@@ -9,7 +9,7 @@
 
 use std::net::Ipv4Addr;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -186,16 +186,38 @@ pub fn threads_named(prefix: &str) -> Vec<(u32, String)> {
 /// catches whatever else may end them.) A thread of its own checks `/proc/self/task` every
 /// 100 ms; `lost()` tells the node's loop, and should that loop not end within
 /// [`DdsWatch::GRACE`], the watch ends the process with exit code 1 itself.
+///
+/// It also watches the node's own loop, which calls [`RosNode::running`] at least every 100 ms
+/// (each node's loop has a 100 ms tick): a loop that has not come round for
+/// [`DdsWatch::LOOP_STALL`] is stuck (in a computation, or waiting on a lock that RustDDS's
+/// thread holds: a forged sequence number once kept a topic cache's lock for good,
+/// `patches/rustdds`), the node does its job no more and says nothing, so the watch ends it
+/// the same way. Time the watch itself did not run (the process stopped and continued, the
+/// machine suspended) does not count as the loop's.
 #[derive(Debug)]
 pub struct DdsWatch {
     threads: Vec<(u32, String)>,
     lost: Mutex<Option<String>>,
     stopping: AtomicBool,
+    /// The clock of `beat`.
+    epoch: std::time::Instant,
+    /// When the node's loop last came round [ns since `epoch`], 0 before its first time.
+    beat: AtomicU64,
+    /// A `/diagnostics` publisher of the watch's own, for saying at ERROR that the loop is
+    /// stuck (the node's own publisher belongs to that loop): the node's name and it.
+    alarm: Mutex<Option<(String, Publisher<DiagnosticArray>)>>,
 }
 
 impl DdsWatch {
     /// How long the node's own loop has to end after the DDS threads are gone.
     pub const GRACE: Duration = Duration::from_secs(3);
+
+    /// How long the node's loop may not come round before the node counts as stuck.
+    pub const LOOP_STALL: Duration = Duration::from_secs(3);
+
+    /// A pause of the watch's own 100 ms sleep longer than this is a stop of the process (or
+    /// of the machine), after which the loop gets its [`Self::LOOP_STALL`] again.
+    const RESUMED_AFTER: Duration = Duration::from_secs(1);
 
     /// Watches the threads named `RustDDS...` that exist now.
     pub fn current() -> Self {
@@ -208,7 +230,57 @@ impl DdsWatch {
             threads,
             lost: Mutex::new(None),
             stopping: AtomicBool::new(false),
+            epoch: std::time::Instant::now(),
+            beat: AtomicU64::new(0),
+            alarm: Mutex::new(None),
         }
+    }
+
+    /// Where the watch says that the node's loop is stuck: `publisher` on `/diagnostics`, as
+    /// the status of `node`.
+    pub fn set_alarm(&self, node: String, publisher: Publisher<DiagnosticArray>) {
+        if let Ok(mut a) = self.alarm.lock() {
+            *a = Some((node, publisher));
+        }
+    }
+
+    /// Says `why` at ERROR on `/diagnostics`, if [`Self::set_alarm`] gave a publisher.
+    fn raise_alarm(&self, why: &str) {
+        if let Ok(a) = self.alarm.lock() {
+            if let Some((node, publisher)) = a.as_ref() {
+                publisher.publish(DiagnosticArray {
+                    header: Header {
+                        stamp: Time::now(),
+                        frame_id: String::new(),
+                    },
+                    status: vec![DiagnosticStatus {
+                        level: DiagnosticStatus::ERROR,
+                        name: node.clone(),
+                        message: why.to_string(),
+                        hardware_id: "edge_servo".into(),
+                        values: Vec::new(),
+                    }],
+                });
+            }
+        }
+    }
+
+    /// The node's loop came round (called by [`RosNode::running`]).
+    pub fn beat(&self) {
+        let now = self.epoch.elapsed().as_nanos() as u64;
+        self.beat.store(now.max(1), Ordering::SeqCst);
+    }
+
+    /// How long the node's loop has not come round, if that is longer than
+    /// [`Self::LOOP_STALL`], at `now` and with the watch last resumed from a stop at `resumed`
+    /// (both since the watch's epoch); None before the loop's first time.
+    fn stalled(&self, now: Duration, resumed: Duration) -> Option<Duration> {
+        let beat = self.beat.load(Ordering::SeqCst);
+        if beat == 0 {
+            return None;
+        }
+        let since = now.saturating_sub(Duration::from_nanos(beat).max(resumed));
+        (since > Self::LOOP_STALL).then_some(since)
     }
 
     /// The watched threads.
@@ -246,12 +318,29 @@ impl DdsWatch {
         std::thread::Builder::new()
             .name("dds-watch".into())
             .spawn(move || {
+                let mut looked = watch.epoch.elapsed();
+                let mut resumed = looked;
                 while !watch.stopping.load(Ordering::SeqCst) {
                     std::thread::sleep(Duration::from_millis(100));
                     if watch.stopping.load(Ordering::SeqCst) {
                         return;
                     }
-                    if let Some(why) = watch.check() {
+                    let now = watch.epoch.elapsed();
+                    if now.saturating_sub(looked) > Self::RESUMED_AFTER {
+                        resumed = now;
+                    }
+                    looked = now;
+                    let stuck = watch.stalled(now, resumed).map(|d| {
+                        format!(
+                            "the node's loop has not come round for {:.1} s (stuck): it no \
+                             longer does its job",
+                            d.as_secs_f64()
+                        )
+                    });
+                    if let Some(why) = watch.check().or(stuck) {
+                        // With its DDS threads gone nothing would reach the graph; with only
+                        // the loop stuck, this does.
+                        watch.raise_alarm(&why);
                         if let Ok(mut l) = watch.lost.lock() {
                             *l = Some(why.clone());
                         }
@@ -610,6 +699,9 @@ impl<C: NodeConfig> RosNode<C> {
         this.clock_sub = Some(this.subscription::<Clock>("/clock", &sensor_qos())?);
         this.diagnostics =
             Some(this.publisher::<DiagnosticArray>("/diagnostics", &reliable_qos(10))?);
+        let alarm = this.publisher::<DiagnosticArray>("/diagnostics", &reliable_qos(10))?;
+        this.dds
+            .set_alarm(this.fqn.trim_start_matches('/').to_string(), alarm);
         this.info(&format!(
             "started (domain {}, {}{}, parameters from {})",
             domain_id().unwrap_or(0),
@@ -864,6 +956,7 @@ impl<C: NodeConfig> RosNode<C> {
     /// False once SIGINT or SIGTERM arrived, or the DDS threads are gone (then
     /// [`Self::shutdown`] returns the error).
     pub fn running(&self) -> bool {
+        self.dds.beat();
         self.running.load(Ordering::SeqCst) && self.dds.lost.lock().is_ok_and(|l| l.is_none())
     }
 
@@ -1173,6 +1266,26 @@ mod tests {
             why.contains("'RustDDS watch t'") && why.contains("can no longer send"),
             "{why}"
         );
+    }
+
+    #[test]
+    fn a_loop_that_does_not_come_round_is_stuck_but_a_stopped_process_is_not() {
+        let watch = DdsWatch::of(Vec::new());
+        let s = Duration::from_secs;
+        // Before the loop's first time (the node still starting): nothing to judge.
+        assert_eq!(watch.stalled(s(100), s(0)), None);
+        watch.beat();
+        let beat = watch.epoch.elapsed();
+        assert_eq!(watch.stalled(beat + s(2), s(0)), None);
+        let stalled = watch.stalled(beat + s(4), s(0)).expect("stuck for 4 s");
+        assert!(stalled >= s(4) && stalled < s(5), "{stalled:?}");
+        // The watch itself resumed 1 s ago (the process was stopped for minutes): the loop has
+        // its 3 s from then.
+        assert_eq!(watch.stalled(beat + s(300), beat + s(299)), None);
+        assert!(watch.stalled(beat + s(304), beat + s(299)).is_some());
+        // Coming round again clears it.
+        watch.beat();
+        assert_eq!(watch.stalled(watch.epoch.elapsed(), s(0)), None);
     }
 
     #[test]

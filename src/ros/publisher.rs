@@ -27,6 +27,14 @@ pub struct Publisher<M: Serialize> {
     unpublished: Arc<Unpublished>,
 }
 
+impl<M: Serialize> std::fmt::Debug for Publisher<M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Publisher")
+            .field("topic", &self.unpublished.topic)
+            .finish_non_exhaustive()
+    }
+}
+
 impl<M: Serialize> Publisher<M> {
     pub(crate) fn new(inner: DdsPublisher<M>, topic: &str) -> (Self, Arc<Unpublished>) {
         let unpublished = Arc::new(Unpublished {
