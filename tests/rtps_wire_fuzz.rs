@@ -26,7 +26,8 @@ use std::time::{Duration, Instant};
 
 use common::cell::{ns_now, recorded_cell, Cell, NODES};
 use edge_servo::bag::BagReader;
-use edge_servo::ros::topics::{cell_topic, COMMANDS};
+use edge_servo::ros::msg::{DiagnosticArray, DiagnosticStatus};
+use edge_servo::ros::topics::{cell_topic, COMMANDS, DESIRED_TRAJECTORY, DIAGNOSTICS, EDGE};
 use ros2_client::dds::rustdds::RTPSEntity;
 
 /// splitmix64: the mutations must replay from a printed seed; `rand`'s generators would do as
@@ -58,17 +59,24 @@ const BUILTIN_WRITERS: [[u8; 4]; 4] = [
     [0x00, 0x00, 0x02, 0xc2],
 ];
 
-/// A datagram with one little-endian DATA submessage of `payload` (with its encapsulation).
-fn data_datagram(prefix: [u8; 12], writer: [u8; 4], sn: u32, payload: &[u8]) -> Vec<u8> {
+/// A datagram with one little-endian DATA submessage of `payload` (with its encapsulation),
+/// sequence number `sn`, from `writer` of participant `prefix` to `reader` (zeros: any).
+fn data_datagram(
+    prefix: [u8; 12],
+    reader: [u8; 4],
+    writer: [u8; 4],
+    sn: i64,
+    payload: &[u8],
+) -> Vec<u8> {
     let mut d = b"RTPS\x02\x04\x01\x12".to_vec();
     d.extend_from_slice(&prefix);
     d.extend_from_slice(&[0x15, 0x05]); // DATA, E and D
     d.extend_from_slice(&((20 + payload.len()) as u16).to_le_bytes());
     d.extend_from_slice(&[0, 0, 16, 0]); // extraFlags, octetsToInlineQos
-    d.extend_from_slice(&[0, 0, 0, 0]); // readerId UNKNOWN
+    d.extend_from_slice(&reader);
     d.extend_from_slice(&writer);
-    d.extend_from_slice(&0i32.to_le_bytes());
-    d.extend_from_slice(&sn.to_le_bytes());
+    d.extend_from_slice(&((sn >> 32) as i32).to_le_bytes());
+    d.extend_from_slice(&(sn as u32).to_le_bytes());
     d.extend_from_slice(payload);
     d
 }
@@ -85,6 +93,7 @@ fn corpus() -> Vec<Vec<u8>> {
         if kind < 4 {
             out.push(data_datagram(
                 [7; 12],
+                [0; 4],
                 BUILTIN_WRITERS[kind as usize],
                 1,
                 rest,
@@ -151,11 +160,16 @@ fn sequence_number(rng: &mut Rng) -> (u32, u32) {
     }
 }
 
+/// An endpoint: its GUID prefix and entity id.
+type Endpoint = ([u8; 12], [u8; 4]);
+
 /// The cell as this test's participant discovered it.
 struct Live {
     /// (GUID prefix, entity id) of the cell's writers and readers.
     writers: Vec<([u8; 12], [u8; 4])>,
     readers: Vec<([u8; 12], [u8; 4], Vec<SocketAddrV4>)>,
+    /// The topic of each writer and reader, by (GUID prefix, entity id).
+    topics: Vec<(Endpoint, String)>,
     /// UDP ports to spray: the domain's whole range, from the port base.
     ports: Vec<u16>,
     multicast: Vec<SocketAddrV4>,
@@ -305,14 +319,16 @@ fn mutate(rng: &mut Rng, seed: &[u8], live: &Live, spoof: bool) -> (Vec<u8>, Soc
 }
 
 /// The cell's endpoints, as a participant of our own discovers them (kept: dropping it would
-/// leave the graph).
-fn discover(domain: u16) -> (ros2_client::dds::Context, Live) {
+/// leave the graph); neither its own nor those of the participants `exclude` names.
+fn discover(domain: u16, exclude: &[[u8; 16]]) -> (ros2_client::dds::Context, Live) {
     let ctx = edge_servo::ros::node::make_context().unwrap();
     let participant = ctx.domain_participant();
-    let own = split(participant.guid().to_bytes()).0;
+    let mut other: Vec<[u8; 12]> = exclude.iter().map(|g| split(*g).0).collect();
+    other.push(split(participant.guid().to_bytes()).0);
     let mut live = Live {
         writers: Vec::new(),
         readers: Vec::new(),
+        topics: Vec::new(),
         ports: (0..60).map(|p| 7400 + 250 * domain + p).collect(),
         multicast: [0, 1]
             .iter()
@@ -325,7 +341,7 @@ fn discover(domain: u16) -> (ros2_client::dds::Context, Live) {
             .discovered_writers()
             .iter()
             .map(|w| split(w.writer_proxy.remote_writer_guid.to_bytes()))
-            .filter(|(p, _)| *p != own)
+            .filter(|(p, _)| !other.contains(p))
             .collect();
         live.readers = participant
             .discovered_readers()
@@ -343,9 +359,22 @@ fn discover(domain: u16) -> (ros2_client::dds::Context, Live) {
                     .collect();
                 (p, e, addrs)
             })
-            .filter(|(p, _, _)| *p != own)
+            .filter(|(p, _, _)| !other.contains(p))
             .collect();
         if live.writers.len() >= 8 && live.readers.len() >= 8 {
+            let writers = participant.discovered_writers();
+            let readers = participant.discovered_readers();
+            live.topics = writers
+                .iter()
+                .map(|w| {
+                    let guid = w.writer_proxy.remote_writer_guid.to_bytes();
+                    (split(guid), w.publication_topic_data.topic_name.clone())
+                })
+                .chain(readers.iter().map(|r| {
+                    let guid = r.reader_proxy.remote_reader_guid.to_bytes();
+                    (split(guid), r.subscription_topic_data.topic_name().clone())
+                }))
+                .collect();
             break;
         }
         std::thread::sleep(Duration::from_millis(200));
@@ -382,6 +411,31 @@ fn check_peak_memory(cell: &Cell, limit_mb: u64, what: &str) {
     }
 }
 
+/// The nodes with no status on `/diagnostics` in the bag `dir/bag` in the `seconds` before
+/// `end` [ns since the epoch]: a node reports every second, so one that did not is stuck or
+/// gone (its loop stands still: a forged sequence number once did that, patches/rustdds).
+fn silent_nodes(dir: &tempfile::TempDir, end: u64, seconds: u64) -> Vec<&'static str> {
+    let reader = BagReader::open(dir.path().join("bag")).unwrap();
+    let mut heard = Vec::new();
+    for m in reader.messages() {
+        let m = m.unwrap();
+        if m.topic.name == DIAGNOSTICS && m.log_time_ns + seconds * 1_000_000_000 > end {
+            heard.extend(
+                m.decode::<DiagnosticArray>()
+                    .unwrap()
+                    .status
+                    .into_iter()
+                    .map(|s| s.name),
+            );
+        }
+    }
+    NODES
+        .iter()
+        .copied()
+        .filter(|n| !heard.iter().any(|h| h == n))
+        .collect()
+}
+
 /// A datagram of one little-endian submessage `id` with `body`, from `prefix`.
 fn datagram(prefix: &[u8; 12], id: u8, flags: u8, body: &[u8]) -> Vec<u8> {
     let mut d = b"RTPS\x02\x04\x01\x12".to_vec();
@@ -410,8 +464,11 @@ fn sn(high: u32, low: u32) -> [u8; 8] {
 /// underflowed and panicked its event loop.
 #[test]
 fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
-    let (mut cell, recorder, dir) = recorded_cell(&[*cell_topic(COMMANDS).unwrap()]);
-    let (ctx, live) = discover(cell.domain);
+    let (mut cell, recorder, dir) = recorded_cell(&[
+        *cell_topic(COMMANDS).unwrap(),
+        *cell_topic(DIAGNOSTICS).unwrap(),
+    ]);
+    let (ctx, live) = discover(cell.domain, &[]);
     let threads: Vec<Vec<String>> = NODES.iter().map(|n| cell.threads(n)).collect();
     let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
     let mut sent = 0;
@@ -485,6 +542,50 @@ fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    // Samples numbered beyond any writer's reach (above 2^62), to each reader of the cell's
+    // reliable command path from the writers of its topic: one numbered 2^63 - 1, then 400 of
+    // 60 kB from 2^62 + 1 on. Before the fix the reader kept them, withheld behind the numbers
+    // missing before them; past 16 MiB its topic cache gave up on those, moved its marker
+    // onto 2^63 - 1 and from there wrapped it to -2^63, and gave up forever, holding the
+    // cache's lock: the node's loop stood still (found spoofed, impedance_trajectory on
+    // /edge_servo/edge).
+    let topic_of = |e: &Endpoint| {
+        live.topics
+            .iter()
+            .find(|(g, _)| g == e)
+            .map(|(_, t)| t.clone())
+    };
+    let mut payload = vec![0, 1, 0, 0];
+    payload.resize(60_000, 0);
+    let mut forged = 0;
+    for (rp, re, addrs) in &live.readers {
+        let Some(to) = addrs.first() else { continue };
+        let to = SocketAddrV4::new(Ipv4Addr::LOCALHOST, to.port());
+        let Some(topic) = topic_of(&(*rp, *re)) else {
+            continue;
+        };
+        let command_path = [EDGE, DESIRED_TRAJECTORY, COMMANDS];
+        if !command_path.iter().any(|t| topic == format!("rt{t}")) {
+            continue;
+        }
+        for (wp, we) in live
+            .writers
+            .iter()
+            .filter(|w| topic_of(w) == Some(topic.clone()))
+        {
+            let numbers = std::iter::once(i64::MAX).chain((1..=400).map(|k| (1i64 << 62) + k));
+            for k in numbers {
+                socket
+                    .send_to(&data_datagram(*wp, *re, *we, k, &payload), to)
+                    .unwrap();
+                sent += 1;
+                forged += 1;
+                // The node's socket holds a few of them: paced, most arrive.
+                std::thread::sleep(Duration::from_micros(300));
+            }
+        }
+    }
+    assert!(forged >= 401 * 3, "{forged} samples numbered beyond reach");
     println!("sent {sent} crafted datagrams");
     std::thread::sleep(Duration::from_secs(3));
     assert!(cell.exited().is_empty(), "{:?}", cell.exited());
@@ -507,10 +608,15 @@ fn claims_of_huge_samples_and_ranges_cost_a_node_nothing() {
         .messages()
         .filter(|m| {
             m.as_ref()
-                .is_ok_and(|m| m.log_time_ns + 1_000_000_000 > end)
+                .is_ok_and(|m| m.topic.name == COMMANDS && m.log_time_ns + 1_000_000_000 > end)
         })
         .count();
     assert!(after > 60, "{after} commands in the last second");
+    let silent = silent_nodes(&dir, end, 2);
+    assert!(
+        silent.is_empty(),
+        "no diagnostics in the last 2 s from {silent:?}"
+    );
     for (node, code) in exits {
         assert_eq!(code, Some(0), "{node} did not exit cleanly");
     }
@@ -535,11 +641,17 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
          spoofed"
     );
     let corpus = corpus();
-    let (mut cell, recorder, dir) = recorded_cell(&[*cell_topic(COMMANDS).unwrap()]);
+    let (mut cell, recorder, dir) = recorded_cell(&[
+        *cell_topic(COMMANDS).unwrap(),
+        *cell_topic(DIAGNOSTICS).unwrap(),
+    ]);
     let domain = cell.domain;
     let bag = dir.path().join("bag");
 
-    let (ctx, live) = discover(domain);
+    // The recorder is the witness, so it is no target of the spoofing: a forged HEARTBEAT of
+    // joint_feedforward's writer desynchronises the recorder's reader as much as any, and the
+    // commands it then misses would be its own loss, not the cell's.
+    let (ctx, live) = discover(domain, &[recorder.participant_guid()]);
     let threads: Vec<Vec<String>> = NODES.iter().map(|n| cell.threads(n)).collect();
 
     let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
@@ -591,6 +703,7 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     // node dies, loses a thread or its memory.
     let spoof_from = ns_now();
     fuzz(spoof_seconds, true);
+    let spoof_to = ns_now();
     std::thread::sleep(Duration::from_secs(1));
     for (node, before) in NODES.iter().zip(&threads) {
         let after = cell.threads(node);
@@ -623,8 +736,20 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
             *n += 1;
         }
     };
+    // What the nodes said at ERROR while spoofed: (node's status, its first such message).
+    let mut errors: Vec<(String, String)> = Vec::new();
     for m in reader.messages() {
         let m = m.unwrap();
+        if m.topic.name == DIAGNOSTICS {
+            if m.log_time_ns >= spoof_from {
+                for s in m.decode::<DiagnosticArray>().unwrap().status {
+                    if s.level >= DiagnosticStatus::ERROR && !errors.iter().any(|e| e.0 == s.name) {
+                        errors.push((s.name, s.message));
+                    }
+                }
+            }
+            continue;
+        }
         count(&mut spoofed, spoof_from, m.log_time_ns);
         count(&mut per_second, fuzz_from, m.log_time_ns);
         // The second before the spoofed phase began.
@@ -634,7 +759,7 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     }
     println!(
         "commands per second under fuzzing: {per_second:?}; in the last second after: {after}; \
-         spoofed: {spoofed:?}"
+         spoofed: {spoofed:?}; said at ERROR while spoofed: {errors:?}"
     );
     // 83 cycles a second: at least half of them in every second.
     let worst = per_second.iter().copied().min().unwrap_or(0);
@@ -645,6 +770,12 @@ fn mutated_rtps_on_the_nodes_ports_stops_no_node_and_from_strangers_no_command()
     assert!(
         after > 60,
         "{after} commands in the last second (seed {seed})"
+    );
+    // Spoofed, a node may stop its work (its input forged away) but must go on saying so.
+    let silent = silent_nodes(&dir, spoof_to, 3);
+    assert!(
+        silent.is_empty(),
+        "no diagnostics in the spoofed phase's last 3 s from {silent:?} (seed {seed})"
     );
     for (node, code) in exits {
         assert_eq!(code, Some(0), "{node} did not exit cleanly (seed {seed})");

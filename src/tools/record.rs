@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context as _, Result};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::dds::rustdds::no_key::SimpleDataReader;
-use ros2_client::dds::rustdds::{QosPolicyBuilder, Subscriber, TopicKind};
+use ros2_client::dds::rustdds::{QosPolicyBuilder, RTPSEntity, Subscriber, TopicKind};
 use ros2_client::dds::{Context, Node, Subscription};
 use ros2_client::{Name, NodeName, NodeOptions};
 
@@ -640,6 +640,8 @@ pub struct Recorder {
     /// Messages per topic, in the order of the topics given.
     per_topic: Arc<Vec<(&'static str, AtomicU64)>>,
     first: Arc<AtomicU64>,
+    /// The GUID of the recorder's DDS participant.
+    participant: [u8; 16],
     thread: Option<std::thread::JoinHandle<Result<BagMetadata>>>,
 }
 
@@ -653,6 +655,7 @@ impl Recorder {
         let mut writer = BagWriter::create(dir, options)
             .with_context(|| format!("creating the bag {}", dir.display()))?;
         let ctx = make_context()?;
+        let participant = ctx.domain_participant().guid().to_bytes();
         let mut node = ctx
             .new_node(
                 NodeName::new("/", "edge_servo_recorder").map_err(|e| anyhow!("{e:?}"))?,
@@ -709,6 +712,7 @@ impl Recorder {
             messages,
             per_topic,
             first,
+            participant,
             thread: Some(thread),
         })
     }
@@ -729,6 +733,12 @@ impl Recorder {
     /// Wall time of the first message [ns since the epoch], 0 before it.
     pub fn first_message_ns(&self) -> u64 {
         self.first.load(Ordering::SeqCst)
+    }
+
+    /// The GUID of the recorder's DDS participant (its first 12 bytes are the prefix of every
+    /// GUID of its readers), so that a test can tell the recorder's endpoints from the cell's.
+    pub fn participant_guid(&self) -> [u8; 16] {
+        self.participant
     }
 
     /// Stops, writes what is left and closes the bag.
