@@ -13,7 +13,8 @@
 //! reassembly, heartbeats and gaps), not only the parser. RTPS has no authentication, so a
 //! forged HEARTBEAT of a live writer desynchronises its readers and the cell may stop (the
 //! README's trust boundary); what must hold there is that no node dies, loses a RustDDS thread
-//! or grows past 1 GB.
+//! or grows past 1 GB, and that every node goes on reporting on `/diagnostics` (it may stop its
+//! work, never silently). The test's recorder, the witness, is no target of the spoofing.
 //!
 //! `EDGE_SERVO_WIRE_FUZZ_SECONDS` (default 40), `EDGE_SERVO_WIRE_FUZZ_SPOOF_SECONDS` (20) and
 //! `EDGE_SERVO_WIRE_FUZZ_SEED` (default: from the clock, printed) for longer or repeated runs;
