@@ -1128,6 +1128,20 @@ impl FeedforwardNode {
         let source = self.stage.last_source();
         let silent = self.last_joint_state.map(|t| now - t);
         let reason = std::mem::take(&mut self.last_reason);
+        // A hold the node has not said yet: kept until a report says it (a stop or the state
+        // at rest, said first, must not swallow it).
+        let held = (counters.holds > self.holds_reported).then(|| {
+            Health::error(format!(
+                "held the robot's last command ({unanswered} cycles unanswered since the last \
+                 report: this node did not run), then took a trajectory from there"
+            ))
+        });
+        let holding = (source == Some(Source::Holding)).then(|| {
+            Health::error(format!(
+                "holding the robot's last command ({unanswered} cycles unanswered since the \
+                 last report), until a trajectory from there arrives"
+            ))
+        });
         let health = Health::cascade(
             [
                 silent
@@ -1153,26 +1167,21 @@ impl FeedforwardNode {
                 }),
                 (source == Some(Source::Stopped))
                     .then(|| Health::error(format!("{since_fresh}: stopped at rest"))),
-                (source == Some(Source::Holding)).then(|| {
-                    Health::error(format!(
-                        "holding the robot's last command ({unanswered} cycles unanswered \
-                         since the last report), until a trajectory from there arrives"
-                    ))
-                }),
-                (counters.holds > self.holds_reported).then(|| {
-                    Health::error(format!(
-                        "held the robot's last command ({unanswered} cycles unanswered since \
-                         the last report: this node did not run), then took a trajectory \
-                         from there"
-                    ))
-                }),
+                holding.clone(),
+                held.clone(),
                 (source == Some(Source::Bridged))
                     .then(|| Health::warn(format!("{since_fresh}: bridging from the preview"))),
                 (!reason.is_empty()).then(|| Health::warn(reason.clone())),
             ],
             Health::ok("commanding"),
         );
-        self.holds_reported = counters.holds;
+        if held.is_none()
+            || [&held, &holding]
+                .iter()
+                .any(|h| h.as_ref() == Some(&health))
+        {
+            self.holds_reported = counters.holds;
+        }
         self.missed_reported = counters.missed;
         let report = JointFeedforwardDiagnostics {
             counters,

@@ -339,8 +339,12 @@ impl DdsWatch {
                     });
                     if let Some(why) = watch.check().or(stuck) {
                         // With its DDS threads gone nothing would reach the graph; with only
-                        // the loop stuck, this does.
-                        watch.raise_alarm(&why);
+                        // the loop stuck, this does. On a thread of its own: should the write
+                        // wait on whatever is stuck, the exit below must not.
+                        let (alarm, said) = (watch.clone(), why.clone());
+                        let _ = std::thread::Builder::new()
+                            .name("dds-alarm".into())
+                            .spawn(move || alarm.raise_alarm(&said));
                         if let Ok(mut l) = watch.lost.lock() {
                             *l = Some(why.clone());
                         }
