@@ -197,9 +197,16 @@ fn a_node_whose_loop_stands_still_says_so_at_error_and_exits_with_code_1() {
         .map(|m| m.unwrap())
         .filter(|m| m.topic.name == DIAGNOSTICS && m.log_time_ns > stopped_at)
         .flat_map(|m| m.decode::<DiagnosticArray>().unwrap().status)
-        .find(|s| s.name == node && s.level == DiagnosticStatus::ERROR)
-        .unwrap_or_else(|| panic!("no ERROR from {node} on /diagnostics; its log:\n{log}"));
-    assert!(said.message.contains("has not come round"), "{said:?}");
+        // Its own reports may say other things at ERROR as the cell reacts (the preview ran
+        // out): the watch's is the one wanted.
+        .find(|s| {
+            s.name == node
+                && s.level == DiagnosticStatus::ERROR
+                && s.message.contains("has not come round")
+        })
+        .unwrap_or_else(|| {
+            panic!("no ERROR from {node} on /diagnostics that its loop is stuck; its log:\n{log}")
+        });
     println!(
         "{node} exited with code 1 {waited:.1} s after its loop stopped: {}",
         said.message
