@@ -140,12 +140,33 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
 
 /// A node whose own loop stands still while its other threads run (stuck in a computation, or
 /// waiting on a lock that RustDDS's thread keeps: a forged sequence number once did that,
-/// `patches/rustdds`) no longer does its job: it must say so at ERROR on `/diagnostics` and
-/// exit with code 1 (`DdsWatch`), not stay alive and silent. The test stops only the node's
-/// main thread (ptrace's PTRACE_INTERRUPT stops one thread; SIGSTOP would stop them all).
+/// `patches/rustdds`) no longer does its job: it must exit with code 1 (`DdsWatch`), not stay
+/// alive and silent, and say so at ERROR on `/diagnostics` where DDS can still carry it. The
+/// test stops only the node's main thread (ptrace's PTRACE_INTERRUPT stops one thread; SIGSTOP
+/// would stop them all). Stopped at a random point, that thread may hold a lock RustDDS's own
+/// thread needs (as in the real hang), and then the alarm cannot go out: the exit must come in
+/// every try, the ERROR in at least one of three.
 #[test]
 fn a_node_whose_loop_stands_still_says_so_at_error_and_exits_with_code_1() {
-    let node = "joint_feedforward";
+    let mut said = Vec::new();
+    for _ in 0..3 {
+        let (waited, alarm) = stop_the_loop_of("joint_feedforward");
+        println!("joint_feedforward exited with code 1 {waited:.1} s after its loop stopped; said at ERROR: {alarm:?}");
+        said.extend(alarm);
+        if !said.is_empty() {
+            break;
+        }
+    }
+    assert!(
+        said.iter().any(|m| m.contains("has not come round")),
+        "in three tries no ERROR on /diagnostics that the loop is stuck"
+    );
+}
+
+/// Stops `node`'s main thread in a running cell; asserts that the node exits with code 1
+/// within 15 s saying why on stderr and the others cleanly; the seconds that took and the
+/// watch's ERROR on /diagnostics, if it reached the recorder.
+fn stop_the_loop_of(node: &str) -> (f64, Option<String>) {
     let (mut cell, recorder, dir) = recorded_cell(&[
         *cell_topic(DIAGNOSTICS).unwrap(),
         *cell_topic(COMMANDS).unwrap(),
@@ -190,28 +211,22 @@ fn a_node_whose_loop_stands_still_says_so_at_error_and_exits_with_code_1() {
         log.contains("[FATAL]") && log.contains("has not come round"),
         "its log:\n{log}"
     );
-    // Said on /diagnostics at ERROR before it ended.
+    for (other, code) in exits.into_iter().filter(|(n, _)| n != node) {
+        assert_eq!(code, Some(0), "{other} did not exit cleanly");
+    }
+    // Its own reports may say other things at ERROR as the cell reacts (the preview ran out):
+    // the watch's is the one wanted.
     let reader = BagReader::open(&bag).unwrap();
-    let said = reader
+    let alarm = reader
         .messages()
         .map(|m| m.unwrap())
         .filter(|m| m.topic.name == DIAGNOSTICS && m.log_time_ns > stopped_at)
         .flat_map(|m| m.decode::<DiagnosticArray>().unwrap().status)
-        // Its own reports may say other things at ERROR as the cell reacts (the preview ran
-        // out): the watch's is the one wanted.
         .find(|s| {
             s.name == node
                 && s.level == DiagnosticStatus::ERROR
                 && s.message.contains("has not come round")
         })
-        .unwrap_or_else(|| {
-            panic!("no ERROR from {node} on /diagnostics that its loop is stuck; its log:\n{log}")
-        });
-    println!(
-        "{node} exited with code 1 {waited:.1} s after its loop stopped: {}",
-        said.message
-    );
-    for (other, code) in exits.into_iter().filter(|(n, _)| n != node) {
-        assert_eq!(code, Some(0), "{other} did not exit cleanly");
-    }
+        .map(|s| s.message);
+    (waited, alarm)
 }
