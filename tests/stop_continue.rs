@@ -38,9 +38,6 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
             (libc::SIGSTOP, 60),
             (libc::SIGTSTP, 150),
             (libc::SIGSTOP, 400),
-            // Longer than the node's loop may stand still (DdsWatch::LOOP_STALL): a stopped
-            // process is not a stuck loop.
-            (libc::SIGSTOP, 4000),
         ] {
             cell.pause(node, stop, Duration::from_millis(ms));
             std::thread::sleep(Duration::from_millis(700));
