@@ -322,7 +322,7 @@ fn mutate(rng: &mut Rng, seed: &[u8], live: &Live, spoof: bool) -> (Vec<u8>, Soc
 /// The cell's endpoints, as a participant of our own discovers them (kept: dropping it would
 /// leave the graph); neither its own nor those of the participants `exclude` names.
 fn discover(domain: u16, exclude: &[[u8; 16]]) -> (ros2_client::dds::Context, Live) {
-    let ctx = edge_servo::ros::node::make_context().unwrap();
+    let ctx = common::cell::dds_domain(domain).context().unwrap();
     let participant = ctx.domain_participant();
     let mut other: Vec<[u8; 12]> = exclude.iter().map(|g| split(*g).0).collect();
     other.push(split(participant.guid().to_bytes()).0);

@@ -472,14 +472,39 @@ pub fn ephemeral_port_overlap(domain: u16) -> Option<String> {
     })
 }
 
-/// A DDS participant for one node.
-pub fn make_context() -> Result<Context> {
-    let mut builder = DomainParticipantBuilder::new(domain_id()?);
-    if localhost_only() {
-        builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+/// Where a DDS participant joins: its domain, and whether it stays on the loopback.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DdsDomain {
+    /// The ROS_DOMAIN_ID.
+    pub id: u16,
+    /// Only the loopback interface ([`localhost_only`]).
+    pub localhost_only: bool,
+}
+
+impl DdsDomain {
+    /// The process's environment: `ROS_DOMAIN_ID` and the discovery range.
+    pub fn from_env() -> Result<Self> {
+        Ok(DdsDomain {
+            id: domain_id()?,
+            localhost_only: localhost_only(),
+        })
     }
-    let participant = builder.build().context("creating the DDS participant")?;
-    Context::from_domain_participant(participant).context("creating the ROS 2 context")
+
+    /// A DDS participant on this domain, as a ROS 2 context.
+    pub fn context(self) -> Result<Context> {
+        let mut builder = DomainParticipantBuilder::new(self.id);
+        if self.localhost_only {
+            builder = builder.with_only_networks([Ipv4Addr::LOCALHOST]);
+        }
+        let participant = builder.build().context("creating the DDS participant")?;
+        Context::from_domain_participant(participant).context("creating the ROS 2 context")
+    }
+}
+
+/// A DDS participant for one node, on the domain the environment names
+/// ([`DdsDomain::from_env`]).
+pub fn make_context() -> Result<Context> {
+    DdsDomain::from_env()?.context()
 }
 
 fn ros_level(level: LogLevel) -> RosLogLevel {

@@ -27,6 +27,7 @@ use crate::ros::msg::{
     DiagnosticArray, DiagnosticStatus, Float64MultiArray, JointState, JointTrajectory,
     Path as PathMsg,
 };
+use crate::ros::node::DdsDomain;
 use crate::ros::topics::{self, CELL_TOPICS};
 use crate::tools::record::Recorder;
 use crate::trajectory::TrajectoryParams;
@@ -257,7 +258,7 @@ pub fn run(
         .filter(|t| !opts.exclude_topics.iter().any(|x| x == t.name))
         .cloned()
         .collect();
-    let recorder = Recorder::start(&bag, &topics)?;
+    let recorder = Recorder::start(DdsDomain::from_env()?, &bag, &topics)?;
     let mut children = Vec::new();
     for node in NODES {
         match spawn(opts, node) {

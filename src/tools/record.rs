@@ -41,7 +41,7 @@ use crate::ros::msg::{
     CameraInfo, Clock, DiagnosticArray, EdgeObservation, Float64MultiArray, Image, JointState,
     JointTrajectory, Log, Path as PathMsg,
 };
-use crate::ros::node::make_context;
+use crate::ros::node::DdsDomain;
 use crate::ros::raw::{self, RawCdr, RawDeserializer};
 use crate::ros::topics::CellTopic;
 use crate::ros::RosMessage;
@@ -646,15 +646,17 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts recording `topics` into a new bag directory `dir`.
-    pub fn start(dir: &Path, topics: &[CellTopic]) -> Result<Self> {
+    /// Starts recording `topics` of `domain` into a new bag directory `dir`. The domain is
+    /// explicit, not the environment's: a process with several recorders (a test harness) must
+    /// not change its environment while other threads may read it.
+    pub fn start(domain: DdsDomain, dir: &Path, topics: &[CellTopic]) -> Result<Self> {
         let options = BagWriterOptions {
             compression: ChunkCompression::None,
             ..Default::default()
         };
         let mut writer = BagWriter::create(dir, options)
             .with_context(|| format!("creating the bag {}", dir.display()))?;
-        let ctx = make_context()?;
+        let ctx = domain.context()?;
         let participant = ctx.domain_participant().guid().to_bytes();
         let mut node = ctx
             .new_node(

@@ -7,6 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU16, Ordering};
 use std::time::{Duration, Instant};
 
+use edge_servo::ros::node::DdsDomain;
 use edge_servo::ros::topics::CellTopic;
 use edge_servo::tools::record::Recorder;
 
@@ -158,15 +159,23 @@ pub fn ns_now() -> u64 {
         .as_nanos() as u64
 }
 
-/// The whole cell on a fresh domain (this process joins it too: `ROS_DOMAIN_ID`, localhost
-/// only), with a recorder of `topics` in `dir/bag`, once it has recorded 200 messages (the
-/// cell is up: commands flow). Within 30 s, with no node exited, or it panics.
+/// This process's participant on `domain`, localhost only. Named explicitly, never through the
+/// process's environment: tests run in parallel threads, and one test's `set_var` of
+/// `ROS_DOMAIN_ID` once put another test's recorder on its cell.
+pub fn dds_domain(domain: u16) -> DdsDomain {
+    DdsDomain {
+        id: domain,
+        localhost_only: true,
+    }
+}
+
+/// The whole cell on a fresh domain, with a recorder of `topics` (this process, on the same
+/// domain, localhost only) in `dir/bag`, once it has recorded 200 messages (the cell is up:
+/// commands flow). Within 30 s, with no node exited, or it panics.
 pub fn recorded_cell(topics: &[CellTopic]) -> (Cell, Recorder, tempfile::TempDir) {
     let domain = fresh_domain();
-    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
     let dir = tempfile::tempdir().unwrap();
-    let recorder = Recorder::start(&dir.path().join("bag"), topics).unwrap();
+    let recorder = Recorder::start(dds_domain(domain), &dir.path().join("bag"), topics).unwrap();
     let mut cell = Cell::new(domain);
     for node in NODES {
         cell.start(node, &[]);
