@@ -84,6 +84,27 @@ impl Health {
     ) -> Health {
         problems.into_iter().flatten().next().unwrap_or(otherwise)
     }
+
+    /// The state, and an event since the last report that must not go unsaid behind it (a
+    /// report shows one state; a hold that ended before the report is not one): the event is
+    /// appended to the message, at the worse of the two levels.
+    ///
+    /// ```
+    /// use edge_servo::nodes::diagnostics::{Health, Level};
+    /// let h = Health::warn("bridging").with_event(Some(Health::error("held the last command")));
+    /// assert_eq!(h.level, Level::Error);
+    /// assert_eq!(h.message, "bridging; since the last report: held the last command");
+    /// assert_eq!(Health::ok("commanding").with_event(None), Health::ok("commanding"));
+    /// ```
+    pub fn with_event(self, event: Option<Health>) -> Health {
+        match event {
+            None => self,
+            Some(e) => Health {
+                level: self.level.max(e.level),
+                message: format!("{}; since the last report: {}", self.message, e.message),
+            },
+        }
+    }
 }
 
 /// p50, p99 and the maximum of a latency or deviation [s], `None` without samples. On the wire

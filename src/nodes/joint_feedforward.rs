@@ -1128,14 +1128,15 @@ impl FeedforwardNode {
         let source = self.stage.last_source();
         let silent = self.last_joint_state.map(|t| now - t);
         let reason = std::mem::take(&mut self.last_reason);
-        // A hold the node has not said yet: kept until a report says it (a stop or the state
-        // at rest, said first, must not swallow it).
-        let held = (counters.holds > self.holds_reported).then(|| {
-            Health::error(format!(
-                "held the robot's last command ({unanswered} cycles unanswered since the last \
-                 report: this node did not run), then took a trajectory from there"
-            ))
-        });
+        // A hold since the last report that ended before it: said with whatever state comes
+        // first (a stop or the state at rest must not swallow it).
+        let held =
+            (counters.holds > self.holds_reported && source != Some(Source::Holding)).then(|| {
+                Health::error(format!(
+                    "held the robot's last command ({unanswered} cycles unanswered since the \
+                     last report: this node did not run), then took a trajectory from there"
+                ))
+            });
         let holding = (source == Some(Source::Holding)).then(|| {
             Health::error(format!(
                 "holding the robot's last command ({unanswered} cycles unanswered since the \
@@ -1167,21 +1168,15 @@ impl FeedforwardNode {
                 }),
                 (source == Some(Source::Stopped))
                     .then(|| Health::error(format!("{since_fresh}: stopped at rest"))),
-                holding.clone(),
-                held.clone(),
+                holding,
                 (source == Some(Source::Bridged))
                     .then(|| Health::warn(format!("{since_fresh}: bridging from the preview"))),
                 (!reason.is_empty()).then(|| Health::warn(reason.clone())),
             ],
             Health::ok("commanding"),
-        );
-        if held.is_none()
-            || [&held, &holding]
-                .iter()
-                .any(|h| h.as_ref() == Some(&health))
-        {
-            self.holds_reported = counters.holds;
-        }
+        )
+        .with_event(held);
+        self.holds_reported = counters.holds;
         self.missed_reported = counters.missed;
         let report = JointFeedforwardDiagnostics {
             counters,
@@ -1792,6 +1787,44 @@ mod node_tests {
         assert!(h.message.contains("29 cycles unanswered"), "{h:?}");
         let (h, _) = n.diagnostics(0.5, Percentiles(None));
         assert_ne!(h.level, Level::Error, "a hold is reported once: {h:?}");
+    }
+
+    #[test]
+    fn a_hold_is_said_with_the_stop_that_comes_first_in_the_report() {
+        let (mut n, q) = node(CommandOutput::ForwardCommand);
+        let deadline = n.stage().params().command_deadline;
+        let answer = |n: &mut FeedforwardNode, k: i64, now: f64| {
+            n.on_joint_state(now, tick(k), Ok(q), 0, None)
+                .or_else(|| n.poll(now + deadline))
+                .unwrap()
+                .answer
+        };
+        at_rest(&mut n, 0.0, 0, q);
+        answer(&mut n, 0, 0.0);
+        n.diagnostics(0.01, Percentiles(None));
+        // The node stalled for 60 ticks, with no trajectory since: it holds; a trajectory
+        // from there is taken, then none comes, and the preview runs out before the report.
+        let held = answer(&mut n, 61, 0.73);
+        assert_eq!((held.source, held.missed), (Source::Holding, 60));
+        at_rest(&mut n, 0.74, 62, q);
+        let mut now = 0.0;
+        let mut source = Source::Holding;
+        for k in 62..100 {
+            now = 0.74 + (k - 62) as f64 * T0;
+            source = answer(&mut n, k, now).source;
+        }
+        assert_eq!(source, Source::Stopped);
+        // The stop comes first in the report, and the hold is said with it.
+        let (h, d) = n.diagnostics(now, Percentiles(None));
+        assert_eq!(d.counters.holds, 1);
+        assert_eq!(h.level, Level::Error, "{h:?}");
+        assert!(
+            h.message.contains("stopped at rest; since the last report: held the robot's last command (60 cycles unanswered"),
+            "the hold was swallowed: {h:?}"
+        );
+        answer(&mut n, 100, now + T0);
+        let (h, _) = n.diagnostics(now + T0, Percentiles(None));
+        assert!(h.message.ends_with("stopped at rest"), "said once: {h:?}");
     }
 
     #[test]
