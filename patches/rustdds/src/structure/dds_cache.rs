@@ -772,18 +772,24 @@ mod tests {
     assert_eq!(topic_cache.reliable_before(writer), SequenceNumber::new(1));
   }
 
-  #[test]
-  fn large_withheld_samples_are_given_up_and_handed_over() {
+  // A keep-all cache holding samples 2 ..= max_keep + 1 of `size` bytes from
+  // one writer, all withheld (sample 1 missing): up to the sample count limit,
+  // everything is kept anyway. The cache, the writer, and max_keep.
+  fn cache_full_of_withheld(size: usize) -> (TopicCache, GUID, i64) {
     let mut topic_cache = keep_all_topic_cache();
     let writer = user_writer();
-    let size = 256 * 1024;
     let max_keep = topic_cache.max_keep_samples as i64;
-
-    // Up to the sample count limit, everything is kept anyway.
     for sn in 2..=max_keep + 1 {
       add_after_missing_first(&mut topic_cache, writer, sn, size);
     }
     assert_eq!(topic_cache.reliable_before(writer), SequenceNumber::new(1));
+    (topic_cache, writer, max_keep)
+  }
+
+  #[test]
+  fn large_withheld_samples_are_given_up_and_handed_over() {
+    let size = 256 * 1024;
+    let (mut topic_cache, writer, max_keep) = cache_full_of_withheld(size);
 
     // Beyond it, over MAX_WITHHELD_BYTES_PER_TOPIC, the next collection gives up
     // on sample 1 and hands over everything after it, without evicting it in the
@@ -820,13 +826,8 @@ mod tests {
   fn a_sample_numbered_i64_max_stops_the_marker() {
     let (done, finished) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-      let mut topic_cache = keep_all_topic_cache();
-      let writer = user_writer();
       let size = 256 * 1024;
-      let max_keep = topic_cache.max_keep_samples as i64;
-      for sn in 2..=max_keep + 1 {
-        add_after_missing_first(&mut topic_cache, writer, sn, size);
-      }
+      let (mut topic_cache, writer, max_keep) = cache_full_of_withheld(size);
       add_after_missing_first(&mut topic_cache, writer, i64::MAX, size);
       // The writer's own samples go on after it, one missing before them.
       for sn in max_keep + 3..=max_keep + 200 {
