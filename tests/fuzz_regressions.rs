@@ -111,3 +111,42 @@ fn a_repaired_bag_with_control_characters_in_its_names_opens() {
     assert_eq!(reader.messages().filter(Result::is_ok).count(), 7);
     info(&dir).expect("info of the repaired bag");
 }
+
+/// A SetParameters request (`parameter_services`: the first byte chose joint_feedforward's
+/// SetParameters, the rest is the request's CDR) that sets `gains.joint_a1` to an integer
+/// array: the node's decision (`parameters::try_set`) took it, rounded into the double gains,
+/// while the value stored said otherwise. A parameter keeps its type: refused, naming both.
+#[test]
+fn integer_gains_for_the_double_gains_are_refused_naming_the_types() {
+    use edge_servo::config::JointFeedforwardConfig;
+    use edge_servo::ros::{cdr, parameters};
+    use ros2_client::rcl_interfaces::SetParametersRequest;
+    use ros2_client::ParameterValue;
+
+    let input = artifact("parameter_services-integer-gains");
+    let (&choice, body) = input.split_first().unwrap();
+    assert_eq!(
+        (choice % 5, choice / 5 % 5),
+        (0, 2),
+        "SetParameters of joint_feedforward"
+    );
+    let request: SetParametersRequest = cdr::decode(body).unwrap();
+    let share = edge_servo::cell::source_share_dir();
+    let config: JointFeedforwardConfig =
+        edge_servo::config::load(&share, "joint_feedforward", &[], &[]).unwrap();
+    let tree = parameters::tree(&config).unwrap();
+    let mut refused = Vec::new();
+    for p in request.parameter {
+        let value = ParameterValue::from(p.value);
+        match parameters::try_set::<JointFeedforwardConfig>(&tree, &p.name, &value, &share) {
+            Ok(Some(_)) => panic!("{} = {value:?} was taken", p.name),
+            Ok(None) => {}
+            Err(why) => refused.push(why),
+        }
+    }
+    assert!(
+        refused.iter().any(|why| why
+            .starts_with("parameter 'gains.joint_a1' is of type double array, not integer array")),
+        "{refused:?}"
+    );
+}

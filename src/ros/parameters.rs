@@ -49,6 +49,22 @@ fn to_parameter(value: &Value) -> Option<ParameterValue> {
     })
 }
 
+/// The type of a ROS parameter value as `ros2 param describe` names it.
+fn type_name(value: &ParameterValue) -> &'static str {
+    match value {
+        ParameterValue::NotSet => "not set",
+        ParameterValue::Boolean(_) => "boolean",
+        ParameterValue::Integer(_) => "integer",
+        ParameterValue::Double(_) => "double",
+        ParameterValue::String(_) => "string",
+        ParameterValue::ByteArray(_) => "byte array",
+        ParameterValue::BooleanArray(_) => "boolean array",
+        ParameterValue::IntegerArray(_) => "integer array",
+        ParameterValue::DoubleArray(_) => "double array",
+        ParameterValue::StringArray(_) => "string array",
+    }
+}
+
 fn to_value(value: &ParameterValue) -> Option<Value> {
     Some(match value {
         ParameterValue::Boolean(b) => Value::Bool(*b),
@@ -140,6 +156,22 @@ pub fn try_set<C: crate::config::NodeConfig>(
     value: &ParameterValue,
     share: &std::path::Path,
 ) -> Result<Option<(Value, C)>, String> {
+    // ROS 2 parameters keep their declared type (rclcpp and rclpy refuse another, and so does
+    // ros2-client's store in front of the node's validator): checked here too, so that this is
+    // the node's whole decision. Without it an integer array set on a double array decoded
+    // (rounded) into the struct, while the stored integers said something else.
+    let declared = get(tree, name).and_then(to_parameter);
+    if let Some(declared) = declared.filter(|d| {
+        !matches!(value, ParameterValue::NotSet)
+            && std::mem::discriminant(d) != std::mem::discriminant(value)
+    }) {
+        return Err(format!(
+            "parameter '{name}' is of type {}, not {}: a value of another type is not taken \
+             (e.g. write 1.0, not 1, for a double)",
+            type_name(&declared),
+            type_name(value)
+        ));
+    }
     let mut new = tree.clone();
     set(&mut new, name, value)?;
     if new == *tree {
@@ -287,6 +319,40 @@ mod tests {
     /// `node`'s parameters as the package's files give them.
     fn defaults<C: NodeConfig>(node: &str) -> C {
         crate::config::load_with(share(), node, &[], &[]).unwrap()
+    }
+
+    /// A value of another ROS type than the parameter's is refused, naming both (found by the
+    /// `parameter_services` fuzz target: integers for the double gains were taken, rounded);
+    /// one of its type is taken.
+    #[test]
+    fn a_value_of_another_type_is_refused_naming_both_types() {
+        use crate::config::JointFeedforwardConfig;
+        let config: JointFeedforwardConfig = defaults("joint_feedforward");
+        let t = tree(&config).unwrap();
+        let set = |name: &str, value: ParameterValue| {
+            try_set::<JointFeedforwardConfig>(&t, name, &value, share()).map(|r| r.is_some())
+        };
+        let why = set(
+            "gains.joint_a1",
+            ParameterValue::IntegerArray(vec![4_591_870_180_066_957_722; 15]),
+        )
+        .unwrap_err();
+        assert!(
+            why.starts_with(
+                "parameter 'gains.joint_a1' is of type double array, not integer array"
+            ),
+            "{why}"
+        );
+        let why = set("rejoin_tolerance", ParameterValue::Integer(1)).unwrap_err();
+        assert!(why.contains("of type double, not integer"), "{why}");
+        let why = set("output", ParameterValue::Double(1.0)).unwrap_err();
+        assert!(why.contains("of type string, not double"), "{why}");
+        let mut gains = config.gains.gains["joint_a1"].clone();
+        gains[0] *= 0.9;
+        assert_eq!(
+            set("gains.joint_a1", ParameterValue::DoubleArray(gains)),
+            Ok(true)
+        );
     }
 
     /// `ros2 param describe` has something to say of every parameter of every node: the doc
