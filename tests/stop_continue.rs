@@ -135,6 +135,87 @@ fn every_node_keeps_its_dds_through_stop_and_continue() {
     }
 }
 
+/// A process stopped for longer than the stall limit (3 s: a debugger that holds it, a
+/// suspended machine) has not got a stuck loop: the time the watch itself did not run does not
+/// count. joint_feedforward, stopped 4.5 s, must not exit; after its continue it reports on
+/// `/diagnostics` and commands again (it held the robot's last command meanwhile), and it leaves
+/// cleanly at the end.
+#[test]
+fn a_stop_longer_than_the_stall_limit_is_not_a_stuck_loop() {
+    let node = "joint_feedforward";
+    let (mut cell, recorder, dir) = recorded_cell(&[
+        *cell_topic(DIAGNOSTICS).unwrap(),
+        *cell_topic(COMMANDS).unwrap(),
+    ]);
+    let bag = dir.path().join("bag");
+    cell.pause(node, libc::SIGSTOP, Duration::from_millis(4500));
+    let continued = ns_now();
+    let commands = recorder.messages_on(COMMANDS);
+    // Commands again within 10 s, then 3 s more of the cell.
+    let up = std::time::Instant::now();
+    while recorder.messages_on(COMMANDS) < commands + 50 && up.elapsed() < Duration::from_secs(10) {
+        assert!(cell.exited().is_empty(), "{:?}", cell.exited());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(
+        cell.exited().is_empty(),
+        "{:?}; its log:\n{}",
+        cell.exited(),
+        cell.log_tail(node)
+    );
+    let end = ns_now();
+    let log = cell.log_tail(node);
+    let exits = cell.stop();
+    recorder.finish().unwrap();
+
+    let reader = BagReader::open(&bag).unwrap();
+    let mut first_command = None;
+    let mut commands_at_end = 0;
+    let mut said_after = Vec::new();
+    for m in reader.messages() {
+        let m = m.unwrap();
+        if m.log_time_ns <= continued {
+            continue;
+        }
+        if m.topic.name == COMMANDS {
+            first_command.get_or_insert(m.log_time_ns);
+            commands_at_end += usize::from(m.log_time_ns + 1_000_000_000 > end);
+        } else {
+            let d: DiagnosticArray = m.decode().unwrap();
+            said_after.extend(d.status.into_iter().filter(|s| s.name == node));
+        }
+    }
+    let first = first_command.expect("no command after the continue");
+    println!(
+        "{node} stopped 4.5 s: first command {:.0} ms after its continue, {commands_at_end} \
+         commands in the last second; it said after: {:?}",
+        (first - continued) as f64 * 1e-6,
+        said_after
+            .iter()
+            .map(|s| s.message.as_str())
+            .collect::<Vec<_>>()
+    );
+    assert!(
+        !said_after.is_empty(),
+        "no diagnostics from {node} after its continue"
+    );
+    assert!(
+        said_after
+            .iter()
+            .all(|s| !s.message.contains("has not come round")),
+        "the watch took the stop for a stuck loop: {said_after:?}"
+    );
+    assert!(!log.contains("[FATAL]"), "its log:\n{log}");
+    assert!(
+        commands_at_end > 40,
+        "{commands_at_end} commands in the last second"
+    );
+    for (n, code) in exits {
+        assert_eq!(code, Some(0), "{n} did not exit cleanly");
+    }
+}
+
 /// A node whose own loop stands still while its other threads run (stuck in a computation, or
 /// waiting on a lock that RustDDS's thread keeps: a forged sequence number once did that,
 /// `patches/rustdds`) no longer does its job: it must exit with code 1 (`DdsWatch`), not stay
