@@ -377,7 +377,25 @@ impl ArmModel {
         tip: &str,
     ) -> Result<Self, KinematicsError> {
         let file = source.to_string();
-        let robot = urdf_rs::read_from_string(xml).map_err(|e| KinematicsError::Read {
+        // urdf-rs 0.10 parses with RustyXML 0.3 and prints the tree again to sort it; that
+        // printing panics ("No namespace prefix bound") on a name with an empty prefix under a
+        // default namespace (`<robot xmlns="u" :name="r"/>`, found by the `urdf` fuzz target).
+        // A robot description comes from outside (a file, the `robot_description` parameter):
+        // a panic of its parser is this document's error, not the end of the node. No crate
+        // parses URDF as urdf-rs does (the joint and link types), so it stays, behind this.
+        let parsed =
+            std::panic::catch_unwind(|| urdf_rs::read_from_string(xml)).map_err(|panic| {
+                let said = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_default();
+                KinematicsError::Read {
+                    file: file.clone(),
+                    reason: format!("the URDF parser (urdf-rs) failed on it: {said}"),
+                }
+            })?;
+        let robot = parsed.map_err(|e| KinematicsError::Read {
             file: file.clone(),
             reason: e.to_string(),
         })?;

@@ -150,3 +150,24 @@ fn integer_gains_for_the_double_gains_are_refused_naming_the_types() {
         "{refused:?}"
     );
 }
+
+/// A robot description (`urdf`: the text is the `robot_description` parameter) with a name of
+/// an empty prefix under a default namespace, `<t xmlns="-" :=""/>` (the fuzzer's minimised
+/// input): urdf-rs's XML printer panicked on it ("No namespace prefix bound"), so a node given
+/// it as its robot_description would have died. It is now that description's error, naming it.
+#[test]
+fn a_robot_description_urdf_rs_panics_on_is_an_error_naming_it() {
+    use edge_servo::cell::CellConfig;
+    let text = String::from_utf8(artifact("urdf-empty-prefix-under-default-namespace")).unwrap();
+    let share = edge_servo::cell::source_share_dir();
+    let mut params = CellConfig::from_share_dir(&share).unwrap().params;
+    params.robot_description = text;
+    let e = CellConfig::from_params(&params, &share)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("robot_description") && e.contains("No namespace prefix bound"),
+        "{e}"
+    );
+}

@@ -409,6 +409,17 @@ fn urdf_errors_name_file_joint_and_field() {
     let e = error_of("<robot name=\"r\"><link name=", "l1");
     assert!(e.contains("cannot read"), "{e}");
 
+    // urdf-rs's XML printer panics on a name with an empty prefix under a default namespace
+    // (found by the `urdf` fuzz target): an error of this document, not a panic of the caller.
+    let e = error_of(
+        r#"<robot name="r" xmlns="http://www.ros.org" :extra="1"><link name="base_link"/></robot>"#,
+        "l1",
+    );
+    assert!(
+        e.contains("test.urdf: cannot read the URDF: the URDF parser (urdf-rs) failed on it: No namespace prefix bound"),
+        "{e}"
+    );
+
     let e = ArmModel::from_urdf_file("/nonexistent.urdf", "base_link", "tool0").unwrap_err();
     assert!(e.to_string().contains("/nonexistent.urdf"), "{e}");
 }
