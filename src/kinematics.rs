@@ -330,6 +330,35 @@ pub struct ArmModel {
     tip: FrameId,
 }
 
+/// `parse()`, with a panic of it returned as its message, not printed: the caller reports it as
+/// the input's error, so the panic hook's "panicked at" line and backtrace would only alarm. A
+/// hook is set once for the process that stays quiet for a panic inside this call on this
+/// thread (a thread-local flag) and hands every other panic to the hook that was set before
+/// (the default one, libtest's or libFuzzer's).
+fn caught_quietly<T>(parse: impl FnOnce() -> T + std::panic::UnwindSafe) -> Result<T, String> {
+    use std::cell::Cell;
+    thread_local!(static QUIET: Cell<bool> = const { Cell::new(false) });
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let before = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(Cell::get) {
+                before(info);
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let result = std::panic::catch_unwind(parse);
+    QUIET.with(|q| q.set(false));
+    result.map_err(|panic| {
+        panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".into())
+    })
+}
+
 fn pose_to_isometry(pose: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = pose.xyz.0;
     let [roll, pitch, yaw] = pose.rpy.0;
@@ -383,18 +412,12 @@ impl ArmModel {
         // A robot description comes from outside (a file, the `robot_description` parameter):
         // a panic of its parser is this document's error, not the end of the node. No crate
         // parses URDF as urdf-rs does (the joint and link types), so it stays, behind this.
-        let parsed =
-            std::panic::catch_unwind(|| urdf_rs::read_from_string(xml)).map_err(|panic| {
-                let said = panic
-                    .downcast_ref::<&str>()
-                    .map(|s| s.to_string())
-                    .or_else(|| panic.downcast_ref::<String>().cloned())
-                    .unwrap_or_default();
-                KinematicsError::Read {
-                    file: file.clone(),
-                    reason: format!("the URDF parser (urdf-rs) failed on it: {said}"),
-                }
-            })?;
+        let parsed = caught_quietly(|| urdf_rs::read_from_string(xml)).map_err(|said| {
+            KinematicsError::Read {
+                file: file.clone(),
+                reason: format!("the URDF parser (urdf-rs) failed on it: {said}"),
+            }
+        })?;
         let robot = parsed.map_err(|e| KinematicsError::Read {
             file: file.clone(),
             reason: e.to_string(),

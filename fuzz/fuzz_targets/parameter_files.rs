@@ -42,7 +42,6 @@ fn load<C: NodeConfig>(
 }
 
 fuzz_target!(|data: &[u8]| {
-    edge_servo_fuzz::caught_panics_are_errors();
     let Some((&choice, text)) = data.split_first() else {
         return;
     };

@@ -8,7 +8,6 @@ use edge_servo::cell::CellConfig;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    edge_servo_fuzz::caught_panics_are_errors();
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };

@@ -18,16 +18,6 @@ use edge_servo::nodes::sim_joint_state::SimJointState;
 use edge_servo::params::ParamFile;
 use edge_servo::ros::convert::JointOrder;
 
-/// Lets a panic that the code under test catches itself stay an error. libfuzzer-sys's panic
-/// hook aborts at every panic, caught or not; the code catches one panic on purpose (urdf-rs's
-/// XML printer, `ArmModel::from_urdf_str`), which is its handled error. After this the default
-/// hook prints each panic, and one that nobody catches still ends the input as a crash
-/// (libfuzzer-sys's `test_input_wrap` aborts on it). Called once, at the target's first input.
-pub fn caught_panics_are_errors() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| drop(std::panic::take_hook()));
-}
-
 /// The shipped cell and the node configurations the targets use.
 pub struct Shipped {
     pub cell: CellConfig,
