@@ -14,6 +14,8 @@
 //! The logic is pure (discovered endpoints in, sentences out) so that it is tested without a
 //! graph; [`crate::ros::node::RosNode`] feeds it from RustDDS's discovery database.
 
+use crate::ros::node::DdsDomain;
+
 /// The vendor id of eProsima's Fast DDS, the first two bytes of its participants' GUID prefix
 /// (RTPS 2.5 section 9.3.1.5 recommends that prefixes start with the vendor id; Fast DDS and
 /// RustDDS both do).
@@ -61,28 +63,17 @@ impl Remote {
     }
 }
 
-/// How the node looks for peers, named in the hints.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Discovery {
-    /// `ROS_DOMAIN_ID`.
-    pub domain: u16,
-    /// Whether discovery stays on this host (`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` or
-    /// `ROS_LOCALHOST_ONLY=1`).
-    pub localhost_only: bool,
-}
-
-impl Discovery {
-    fn where_(&self) -> String {
-        format!(
-            "on ROS_DOMAIN_ID {}{}",
-            self.domain,
-            if self.localhost_only {
-                " on this host (discovery range LOCALHOST)"
-            } else {
-                ""
-            }
-        )
-    }
+/// Where the node looks for peers, named in the hints.
+fn where_(d: &DdsDomain) -> String {
+    format!(
+        "on ROS_DOMAIN_ID {}{}",
+        d.id,
+        if d.localhost_only {
+            " on this host (discovery range LOCALHOST)"
+        } else {
+            ""
+        }
+    )
 }
 
 /// `sensor_msgs::msg::dds_::JointState_` as a ROS user writes it: `sensor_msgs/msg/JointState`.
@@ -96,7 +87,7 @@ pub fn ros_type(dds_type: &str) -> String {
 /// Why an input may receive nothing, one sentence per input that has a problem: nothing
 /// publishes it on the domain, or its publishers do not match the subscription (type, QoS).
 /// Inputs with a matching publisher give nothing.
-pub fn input_hints(inputs: &[Input], writers: &[Remote], discovery: &Discovery) -> Vec<String> {
+pub fn input_hints(inputs: &[Input], writers: &[Remote], discovery: &DdsDomain) -> Vec<String> {
     inputs
         .iter()
         .filter_map(|input| {
@@ -107,7 +98,7 @@ pub fn input_hints(inputs: &[Input], writers: &[Remote], discovery: &Discovery) 
                     "nothing publishes {} {}: is its publisher on another ROS_DOMAIN_ID, kept \
                      apart by ROS_AUTOMATIC_DISCOVERY_RANGE, or on a remapped name?",
                     input.topic,
-                    discovery.where_()
+                    where_(discovery)
                 ));
             }
             let typed: Vec<&&Remote> = on_topic
@@ -181,8 +172,8 @@ mod tests {
         }
     }
 
-    const HERE: Discovery = Discovery {
-        domain: 5,
+    const HERE: DdsDomain = DdsDomain {
+        id: 5,
         localhost_only: false,
     };
 
@@ -192,7 +183,7 @@ mod tests {
         assert_eq!(hints.len(), 1);
         assert!(hints[0].starts_with("nothing publishes /joint_states on ROS_DOMAIN_ID 5:"));
         assert!(hints[0].contains("ROS_AUTOMATIC_DISCOVERY_RANGE"));
-        let local = Discovery {
+        let local = DdsDomain {
             localhost_only: true,
             ..HERE
         };

@@ -941,8 +941,8 @@ impl<C: NodeConfig> RosNode<C> {
                 .filter(|i| use_sim_time || i.topic != self.topic("/clock"))
                 .cloned()
                 .collect();
-            let discovery = doctor::Discovery {
-                domain: domain_id().unwrap_or(0),
+            let discovery = DdsDomain {
+                id: domain_id().unwrap_or(0),
                 localhost_only: localhost_only(),
             };
             let hints = doctor::input_hints(&inputs, &writers, &discovery);
