@@ -9,7 +9,9 @@
 //!   stalled: the robot held its last command, so the stage holds too and the motion resumes
 //!   from rest; the distance may only fall);
 //! - each node stalled for 400 ms: a controlled stop that the diagnostics report at ERROR (or, for
-//!   the robot, its world pausing), then the cell goes on: the motion resumes, every node exits 0.
+//!   the robot, its world pausing), then the cell goes on: the motion resumes, every node exits 0;
+//! - a ROS_DOMAIN_ID the nodes would refuse ends `launch` at once, naming it, before any output
+//!   directory or node process exists (and a node alone refuses it the same way).
 //!
 //! The runs are one at a time (a 2-core machine), each on a ROS_DOMAIN_ID of its own.
 
@@ -227,4 +229,34 @@ fn every_node_stalled_live_is_bridged_or_stopped_and_the_cell_goes_on() {
         report.push(format!("{spec}: {}", run.launch["report"]));
     }
     eprintln!("{}", report.join("\n"));
+}
+
+#[test]
+fn a_domain_the_nodes_would_refuse_is_said_before_anything_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    for domain in ["300", "ten"] {
+        let dir = tmp.path().join(domain);
+        let out = Command::new(env!("CARGO_BIN_EXE_edge_servo"))
+            .args(["launch", "--quiet", "--passes", "1", "--out"])
+            .arg(&dir)
+            .env("ROS_DOMAIN_ID", domain)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "launch on {domain}: {err}");
+        let why = format!("ROS_DOMAIN_ID = '{domain}' must be a number in 0..=232");
+        assert!(err.contains(&why), "launch on {domain}: {err}");
+        assert!(!dir.exists(), "launch on {domain} made {}", dir.display());
+        let out = Command::new(env!("CARGO_BIN_EXE_joint_feedforward"))
+            .env("ROS_DOMAIN_ID", domain)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "joint_feedforward on {domain}: {err}"
+        );
+        assert!(err.contains(&why), "joint_feedforward on {domain}: {err}");
+    }
 }

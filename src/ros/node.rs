@@ -86,6 +86,8 @@ pub struct RosNode<C: NodeConfig> {
     fqn: String,
     args: RosArgs,
     share: PathBuf,
+    /// The domain the node joined, read from the environment once, at the start.
+    domain: DdsDomain,
     ctx: Option<Context>,
     node: Option<ros2_client::dds::Node>,
     spinner: Option<std::thread::JoinHandle<()>>,
@@ -667,7 +669,8 @@ impl<C: NodeConfig> RosNode<C> {
             .parameter_validator(Box::new(validator))
             .parameter_set_action(Box::new(set_action));
 
-        let ctx = make_context()?;
+        let domain = DdsDomain::from_env()?;
+        let ctx = domain.context()?;
         let node_name = NodeName::new(args.namespace(), args.node_name(default_name))
             .map_err(|e| anyhow!("node name {fqn}: {e:?}"))?;
         let mut node = ctx
@@ -693,6 +696,7 @@ impl<C: NodeConfig> RosNode<C> {
             fqn,
             args,
             share,
+            domain,
             ctx: Some(ctx),
             node: Some(node),
             spinner: Some(spinner),
@@ -733,8 +737,8 @@ impl<C: NodeConfig> RosNode<C> {
             .set_alarm(this.fqn.trim_start_matches('/').to_string(), alarm);
         this.info(&format!(
             "started (domain {}, {}{}, parameters from {})",
-            domain_id().unwrap_or(0),
-            if localhost_only() {
+            domain.id,
+            if domain.localhost_only {
                 "localhost only"
             } else {
                 "all interfaces"
@@ -746,7 +750,7 @@ impl<C: NodeConfig> RosNode<C> {
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
-        if let Some(why) = domain_id().ok().and_then(ephemeral_port_overlap) {
+        if let Some(why) = ephemeral_port_overlap(domain.id) {
             this.warn(&why);
         }
         this.debug(&format!(
@@ -941,11 +945,7 @@ impl<C: NodeConfig> RosNode<C> {
                 .filter(|i| use_sim_time || i.topic != self.topic("/clock"))
                 .cloned()
                 .collect();
-            let discovery = DdsDomain {
-                id: domain_id().unwrap_or(0),
-                localhost_only: localhost_only(),
-            };
-            let hints = doctor::input_hints(&inputs, &writers, &discovery);
+            let hints = doctor::input_hints(&inputs, &writers, &self.domain);
             for hint in hints.iter().filter(|h| !self.doctor.said.contains(h)) {
                 self.warn(hint);
             }

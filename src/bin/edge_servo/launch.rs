@@ -66,6 +66,8 @@ fn parse_prefix(s: &str) -> std::result::Result<(String, Vec<String>), String> {
 pub(crate) fn run(args: LaunchArgs) -> Result<()> {
     // Before any thread starts: the signals go to one thread, never to DDS's.
     let running = edge_servo::ros::node::stop_on_signals()?;
+    // A domain the nodes would refuse is said here, before any output or process exists.
+    let domain = edge_servo::ros::node::DdsDomain::from_env()?;
     let mut sim_args = args.sim.clone();
     sim_args.out = out_dir(&args.sim, "launch");
     let setup = simulation_setup(&sim_args)?;
@@ -108,9 +110,14 @@ pub(crate) fn run(args: LaunchArgs) -> Result<()> {
     if args.trace {
         let _ = std::fs::remove_dir_all(out.join("trace"));
     }
-    let domain = std::env::var("ROS_DOMAIN_ID").unwrap_or_else(|_| "0".into());
     println!(
-        "launching the cell on ROS_DOMAIN_ID {domain}: {} ({} passes, {:.1} s); logs in {}",
+        "launching the cell on ROS_DOMAIN_ID {}{}: {} ({} passes, {:.1} s); logs in {}",
+        domain.id,
+        if domain.localhost_only {
+            " (localhost only)"
+        } else {
+            ""
+        },
         edge_servo::tools::launch::NODES.join(", "),
         setup.passes,
         run_time,
