@@ -63,6 +63,31 @@ impl Ros2 {
         stdout
     }
 
+    /// `ros2 param dump <node>`: its YAML. ros2cli's dump waits a fixed 5 s for the node's
+    /// parameter services and, when that wait times out, prints so on stderr and exits 0 with
+    /// nothing on stdout; that is taken as a try that found no services (seen once in a
+    /// rehearsal of CI with a fuzzer taking one of the two cores), and tried again, three
+    /// tries in all, each retry printed.
+    fn param_dump(&self, node: &str) -> String {
+        let mut said = Vec::new();
+        for _ in 0..3 {
+            let out = self.output(&["param", "dump", node]);
+            let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+            let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+            assert!(
+                out.status.success(),
+                "ros2 param dump {node}: {:?}\n{stdout}\n{stderr}",
+                out.status
+            );
+            if !stdout.trim().is_empty() {
+                return stdout;
+            }
+            println!("ros2 param dump {node} printed nothing, tried again; it said: {stderr}");
+            said.push(stderr);
+        }
+        panic!("ros2 param dump {node} printed nothing in three tries; it said: {said:?}");
+    }
+
     /// `ros2 topic echo --once --timeout <seconds> <flags> topic [type]`: the message it
     /// printed. The type of a cell topic is given: without it, echo looks the topic up in the
     /// graph once and exits at once ("Could not determine the type for the passed topic") if
@@ -475,7 +500,7 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
     }
     let tmp = tempfile::tempdir().unwrap();
     for (node, _, _) in GRAPH {
-        let dump = ros2.ok(&["param", "dump", &format!("/{node}")]);
+        let dump = ros2.param_dump(&format!("/{node}"));
         let yaml: Value = serde_yaml_ng::from_str(&dump).unwrap();
         let params = &yaml[&format!("/{node}")]["ros__parameters"];
         assert!(params["use_sim_time"] == false, "{node}: {dump}");
@@ -488,11 +513,7 @@ fn ros2_launch_starts_the_cell_the_cli_sees_it_and_ctrl_c_stops_it_cleanly() {
             "{node}: {load}"
         );
         // Taken back unchanged.
-        assert_eq!(
-            ros2.ok(&["param", "dump", &format!("/{node}")]),
-            dump,
-            "{node}"
-        );
+        assert_eq!(ros2.param_dump(&format!("/{node}")), dump, "{node}");
     }
 
     // Ctrl-C: every node stops cleanly, without escalation.
